@@ -1,0 +1,94 @@
+"""Validation of a plugin's MechanismSpec at registration time."""
+
+from __future__ import annotations
+
+import math
+
+import sympy
+
+from .exceptions import SpecError
+from .types import MechanismSpec
+
+
+def _free_names(expr) -> set[str]:
+    return {s.name for s in sympy.sympify(expr).free_symbols}
+
+
+def validate_spec(spec: MechanismSpec, plugin: str = "<unknown>") -> None:
+    """Check a mechanism specification; raise :class:`SpecError` naming what is wrong.
+
+    Parameters
+    ----------
+    spec : MechanismSpec
+        The specification to check.
+    plugin : str
+        Name of the providing plugin, for messages.
+    """
+    if not isinstance(spec, MechanismSpec):
+        raise SpecError(f"plugin {plugin!r} returned {type(spec).__name__}, not a pmcal.MechanismSpec")
+    where = f"plugin {plugin!r}, mechanism {spec.name!r}"
+    if not spec.name or not isinstance(spec.name, str):
+        raise SpecError(f"plugin {plugin!r}: a mechanism needs a non-empty name")
+    pose = spec.pose_names
+    if not pose or len(set(pose)) != len(pose):
+        raise SpecError(f"{where}: pose coordinates must be non-empty and distinct, got {pose}")
+    leg = spec.leg
+    params = leg.parameter_names
+    if len(set(params)) != len(params):
+        raise SpecError(f"{where}: parameter names repeat: {params}")
+    q = leg.joint.name
+    clash = (set(pose) & set(params)) | ({q} & (set(pose) | set(params)))
+    if clash:
+        raise SpecError(f"{where}: symbol names used twice (pose, joint, parameters): {sorted(clash)}")
+    declared = set(pose) | set(params) | {q}
+    undeclared = _free_names(leg.constraint) - declared
+    if undeclared:
+        raise SpecError(
+            f"{where}: the leg constraint uses undeclared symbol(s) {sorted(undeclared)}; "
+            f"declared are pose {list(pose)}, joint {q!r}, parameters {list(params)}"
+        )
+    if q not in _free_names(leg.constraint):
+        raise SpecError(f"{where}: the leg constraint does not depend on the joint reading {q!r}")
+    for branch in leg.ik_branches:
+        for label, expr in (("solution", branch.solution), ("seed", branch.seed)):
+            if expr is None:
+                continue
+            bad = _free_names(expr) - (set(pose) | set(params))
+            if bad:
+                raise SpecError(
+                    f"{where}: IK branch {branch.name!r} {label} uses undeclared symbol(s) "
+                    f"{sorted(bad)}; it may use pose {list(pose)} and parameters {list(params)}"
+                )
+    branches = [b.name for b in leg.ik_branches]
+    if branches and spec.working_mode not in branches:
+        raise SpecError(f"{where}: working mode {spec.working_mode!r} is not an IK branch; branches: {branches}")
+    if not spec.legs:
+        raise SpecError(f"{where}: no legs declared")
+    names = spec.leg_names
+    if len(set(names)) != len(names):
+        raise SpecError(f"{where}: leg names repeat: {names}")
+    for data in spec.legs:
+        for label, values in (("nominal", data.nominal), ("real", data.real)):
+            if values is None:
+                continue
+            missing = [p for p in params if p not in values]
+            extra = [k for k in values if k not in params]
+            if missing or extra:
+                raise SpecError(
+                    f"{where}, leg {data.name!r}: {label} values must give exactly the parameters "
+                    f"{list(params)} ({len(params)} values, got {len(values)}); "
+                    f"missing {missing}, unknown {extra}"
+                )
+            for p in params:
+                try:
+                    v = float(values[p])
+                except (TypeError, ValueError):
+                    raise SpecError(
+                        f"{where}, leg {data.name!r}: {label} value of {p!r} is not a number: {values[p]!r}"
+                    ) from None
+                if not math.isfinite(v):
+                    raise SpecError(f"{where}, leg {data.name!r}: {label} value of {p!r} is not finite: {v}")
+    if spec.home is not None and len(spec.home) != len(pose):
+        raise SpecError(f"{where}: home pose has {len(spec.home)} values, the pose has {len(pose)} coordinates")
+    if not callable(spec.workspace):
+        raise SpecError(f"{where}: workspace must be a callable workspace(model, margin)")

@@ -1,0 +1,144 @@
+"""Every exception and warning pmcal raises, under one base class.
+
+All errors derive from :class:`PmcalError`, so a caller can catch everything pmcal reports
+with one ``except`` clause. Each message names what is wrong (plugin, leg, parameter, pose,
+file, line, column) and, where it can, what would be right.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "PmcalError",
+    "PluginError",
+    "PluginLoadError",
+    "DuplicateMechanismError",
+    "UnknownMechanismError",
+    "SpecError",
+    "KinematicsError",
+    "UnreachablePoseError",
+    "ConvergenceError",
+    "WorkspaceError",
+    "IdentifiabilityError",
+    "NotFittedError",
+    "DataError",
+    "MeasurementFileError",
+    "ParameterFileError",
+    "PmcalWarning",
+    "PluginWarning",
+]
+
+
+class PmcalError(Exception):
+    """Base class of every error raised by pmcal."""
+
+
+class PluginError(PmcalError):
+    """A mechanism plugin could not be used."""
+
+
+class PluginLoadError(PluginError):
+    """A plugin's entry point failed to import or to register (raised in strict mode).
+
+    Parameters
+    ----------
+    distribution, version, entry_point : str
+        Which installed distribution and entry point failed.
+    error : BaseException
+        The original error.
+    """
+
+    def __init__(self, distribution: str, version: str, entry_point: str, error: BaseException):
+        self.distribution = distribution
+        self.version = version
+        self.entry_point = entry_point
+        self.error = error
+        super().__init__(
+            f"plugin {entry_point!r} from distribution {distribution} {version} failed to load: "
+            f"{type(error).__name__}: {error}"
+        )
+
+
+class DuplicateMechanismError(PluginError):
+    """Two or more plugins register a mechanism under the same name."""
+
+
+class UnknownMechanismError(PluginError, KeyError):
+    """No registered plugin provides the requested mechanism."""
+
+    def __str__(self) -> str:  # KeyError quotes its message; keep it readable
+        return str(self.args[0]) if self.args else ""
+
+
+class SpecError(PluginError, ValueError):
+    """A mechanism specification is invalid (undeclared symbol, bad nominal value, ...)."""
+
+
+class KinematicsError(PmcalError):
+    """Base class of kinematic failures."""
+
+
+class UnreachablePoseError(KinematicsError, ValueError):
+    """A leg cannot reach a pose (its inverse kinematics has no real solution there).
+
+    Attributes
+    ----------
+    leg : str
+        The leg that cannot reach.
+    indices : numpy.ndarray
+        Indices of the offending poses in the array passed in.
+    """
+
+    def __init__(self, message: str, leg: str = "", indices=None):
+        super().__init__(message)
+        self.leg = leg
+        self.indices = indices
+
+
+class ConvergenceError(KinematicsError, RuntimeError):
+    """An iterative solver (Newton, Gauss-Newton) did not converge."""
+
+    def __init__(self, message: str, indices=None):
+        super().__init__(message)
+        self.indices = indices
+
+
+class WorkspaceError(PmcalError, ValueError):
+    """A pose lies outside the usable workspace, or a workspace cannot be built."""
+
+
+class IdentifiabilityError(PmcalError, ValueError):
+    """An identification problem is rank deficient: some parameter combination is unobservable.
+
+    Attributes
+    ----------
+    report : pmcal.IdentifiabilityReport
+        Rank, condition number and the named unidentifiable combinations.
+    """
+
+    def __init__(self, message: str, report=None):
+        super().__init__(message)
+        self.report = report
+
+
+class NotFittedError(PmcalError, AttributeError):
+    """A result was asked of an estimator before ``fit`` was called."""
+
+
+class DataError(PmcalError, ValueError):
+    """Input data are unusable (wrong shape, NaN or infinite values, too few poses...)."""
+
+
+class MeasurementFileError(DataError):
+    """A measurement or plan file is malformed; the message names the file, line and column."""
+
+
+class ParameterFileError(DataError):
+    """A parameter file is malformed; the message names the file, leg and parameter."""
+
+
+class PmcalWarning(UserWarning):
+    """Base class of pmcal's warnings."""
+
+
+class PluginWarning(PmcalWarning):
+    """A plugin failed to load and was skipped (non-strict discovery)."""
