@@ -1,0 +1,73 @@
+"""The ``pmcal`` command line. All quantities are SI: metres and radians.
+
+Each subcommand lives in a module of this package exposing ``register(subparsers)``, which
+adds its parser and sets ``func(args) -> int`` (the exit status). Errors pmcal knows about are
+printed as one plain line naming what is wrong, with exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from ..exceptions import PmcalError
+
+__all__ = ["main", "build_parser"]
+
+_DESCRIPTION = (
+    "pmcal: kinematic calibration of symmetric parallel mechanisms by a divide-and-conquer "
+    "strategy. All quantities are SI units: metres (m) and radians (rad)."
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every registered subcommand."""
+    from . import _info, _simulate
+
+    modules = [_info, _simulate]
+    try:
+        from . import _files
+
+        modules.append(_files)
+    except ImportError:  # pragma: no cover - not yet present in a partial checkout
+        pass
+    try:
+        from . import _bench
+
+        modules.append(_bench)
+    except ImportError:  # pragma: no cover
+        pass
+    parser = argparse.ArgumentParser(prog="pmcal", description=_DESCRIPTION)
+    parser.add_argument("--version", action="version", version=f"pmcal {_version()}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for module in modules:
+        module.register(sub)
+    return parser
+
+
+def _version() -> str:
+    from .. import __version__
+
+    return __version__
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except PmcalError as exc:
+        print(f"pmcal {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:  # pragma: no cover
+        print("pmcal: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,103 @@
+"""``pmcal list`` and ``pmcal info``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from ..model import build_model
+from ..registry import get_registry
+from ..structure import mobility
+
+
+def register(sub) -> None:
+    """Add ``list`` and ``info``."""
+    p = sub.add_parser("list", help="list the registered mechanisms, with their plugin and version")
+    p.add_argument("--json", action="store_true", help="print one JSON document")
+    p.set_defaults(func=cmd_list)
+    p = sub.add_parser(
+        "info",
+        help="describe a mechanism: legs, parameters (SI units), pose coordinates, workspace, modes",
+        description="Describe a mechanism. Lengths in metres, angles in radians.",
+    )
+    p.add_argument("mechanism", help="registered mechanism name (see `pmcal list`)")
+    p.add_argument("--margin", type=float, default=None, help="conditioning margin of the usable workspace")
+    p.add_argument("--json", action="store_true", help="print one JSON document")
+    p.set_defaults(func=cmd_info)
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    """Print the registered mechanisms."""
+    reg = get_registry()
+    rows = [(n, reg.provider(n)) for n in reg.names()]
+    if args.json:
+        print(json.dumps({
+            "mechanisms": [{"name": n, "plugin": i.plugin, "distribution": i.distribution, "version": i.version} for n, i in rows],
+            "failures": [str(f) for f in reg.failures],
+        }, indent=2))
+        return 0
+    if not rows:
+        print("no mechanisms registered")
+    for name, info in rows:
+        print(f"{name:20s} plugin {info.plugin} ({info.distribution} {info.version})")
+    for failure in reg.failures:
+        print(f"broken: {failure}")
+    return 0
+
+
+def describe(name: str, margin: float | None = None) -> dict:
+    """Everything ``pmcal info`` shows, as a dict."""
+    model = build_model(name)
+    spec = model.spec
+    info = get_registry().provider(name)
+    ws = model.workspace(margin)
+    legs = []
+    for k, leg in enumerate(model.legs):
+        params = []
+        for j, p in enumerate(spec.leg.parameters):
+            entry = {"name": p.name, "unit": p.unit, "nominal": float(model.nominal.array[k, j]), "description": p.description}
+            if model.default_real is not None:
+                entry["real"] = float(model.default_real.array[k, j])
+            params.append(entry)
+        legs.append({"leg": leg, "parameters": params})
+    return {
+        "mechanism": spec.name,
+        "plugin": info.plugin,
+        "version": info.version,
+        "description": spec.description,
+        "pose": [{"name": c.name, "unit": c.unit, "description": c.description} for c in spec.pose],
+        "joint": {"name": spec.leg.joint.name, "unit": spec.leg.joint.unit, "description": spec.leg.joint.description},
+        "constraint": str(spec.leg.constraint) + " = 0",
+        "legs": legs,
+        "working_mode": spec.working_mode,
+        "assembly_mode": spec.assembly_mode,
+        "ik_branches": [b.name for b in spec.leg.ik_branches],
+        "closed_form_fk": spec.forward is not None,
+        "mobility": mobility(spec) if spec.leg.chain else None,
+        "workspace": ws.describe(),
+        "noise": {"pose": spec.noise.pose, "joint": spec.noise.joint},
+    }
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    """Print a mechanism's description."""
+    d = describe(args.mechanism, args.margin)
+    if args.json:
+        print(json.dumps(d, indent=2))
+        return 0
+    print(f"{d['mechanism']} (plugin {d['plugin']} {d['version']})")
+    print(f"  {d['description']}")
+    print("  pose coordinates: " + ", ".join(f"{c['name']} [{c['unit']}]" for c in d["pose"]))
+    print(f"  joint reading: {d['joint']['name']} [{d['joint']['unit']}]: {d['joint']['description']}")
+    print(f"  leg constraint: {d['constraint']}")
+    print(f"  working mode: {d['working_mode']} (IK branches: {', '.join(d['ik_branches']) or 'Newton'})")
+    print(f"  assembly mode: {d['assembly_mode']}; closed-form FK: {'yes' if d['closed_form_fk'] else 'no (Newton)'}")
+    print(f"  mobility: {d['mobility']}")
+    ws = d["workspace"]
+    print("  usable workspace: " + ", ".join(f"{k} {v}" for k, v in ws.items()) + "  (SI units)")
+    for leg in d["legs"]:
+        print(f"  leg {leg['leg']}:")
+        for p in leg["parameters"]:
+            real = f"  real {p['real']:.6g}" if "real" in p else ""
+            print(f"    {p['name']:8s} nominal {p['nominal']:10.6g} [{p['unit']}]{real}  {p['description']}")
+    return 0

@@ -1,0 +1,463 @@
+"""Identification: the inverse-calibration least squares of one leg, or of several legs stacked.
+
+Eq. 5 of the paper: find ``phi`` minimising ``sum_j || q_hat_j - g(r_hat_j, phi) ||^2`` where
+``g`` is the leg's inverse kinematics, ``r_hat`` the measured poses and ``q_hat`` the measured
+joint readings. Solved by the paper's Gauss-Newton iteration (Eq. 14, computed by a QR-based
+least-squares solve rather than by forming ``(C^T C)^-1``) or by scipy's Levenberg-Marquardt
+with the analytic Jacobian.
+
+Errors in variables: the measured pose is noisy too, so the residual of a pose has covariance
+``S = sigma_q^2 I + G Sigma_r G^T`` (``G = dq/dr``). Ordinary least squares (the paper) ignores
+it; the weighted (generalised) estimator whitens each pose's residuals by ``S^-1/2``. Either way
+the reported covariance is the one that follows from that noise model (the sandwich formula for
+ordinary least squares), and the Cramér-Rao bound of the design is ``(C^T S^-1 C)^-1``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .exceptions import DataError, IdentifiabilityError, NotFittedError, UnreachablePoseError
+from .model import KinematicModel
+from .types import NoiseModel
+
+__all__ = [
+    "IdentifiabilityReport",
+    "IdentificationResult",
+    "identifiability",
+    "identify",
+    "LegIdentifier",
+    "METHODS",
+]
+
+METHODS = ("gauss-newton", "levenberg-marquardt")
+
+
+@dataclass(frozen=True)
+class IdentifiabilityReport:
+    """Rank and conditioning of an identification matrix, with its weak directions named.
+
+    Attributes
+    ----------
+    rank : int
+        Numerical rank of the column-scaled identification matrix.
+    n_parameters : int
+    condition : float
+        Condition number of the column-scaled matrix (inf when rank deficient).
+    singular_values : tuple of float
+        Of the column-scaled matrix, descending.
+    weak_directions : tuple of str
+        Each unidentifiable or nearly dependent parameter combination, written out
+        (``"0.71*leg1.l - 0.71*leg1.L (s/s_max = 3e-17)"``).
+    identifiable : bool
+        Full rank and condition below the limit.
+    """
+
+    rank: int
+    n_parameters: int
+    condition: float
+    singular_values: tuple[float, ...]
+    weak_directions: tuple[str, ...]
+    identifiable: bool
+
+    def __str__(self) -> str:
+        head = f"rank {self.rank} of {self.n_parameters}, condition {self.condition:.3g}"
+        if not self.weak_directions:
+            return head
+        return head + "; unidentifiable or nearly dependent combinations: " + "; ".join(self.weak_directions)
+
+    def as_dict(self) -> dict:
+        """JSON-ready form."""
+        return {
+            "rank": self.rank,
+            "n_parameters": self.n_parameters,
+            "condition": self.condition if np.isfinite(self.condition) else None,
+            "weak_directions": list(self.weak_directions),
+            "identifiable": self.identifiable,
+        }
+
+
+def identifiability(C: np.ndarray, names: Sequence[str], *, cond_limit: float = 1e8) -> IdentifiabilityReport:
+    """Analyse an identification matrix ``C`` (rows: residuals, columns: parameters).
+
+    Columns are scaled to unit norm first, so the verdict does not depend on units.
+
+    Parameters
+    ----------
+    C : ndarray, shape (N, n)
+    names : sequence of str
+        Parameter names, for the report.
+    cond_limit : float
+        Condition number above which the problem counts as nearly rank deficient.
+    """
+    C = np.asarray(C, float)
+    n = C.shape[1]
+    norms = np.linalg.norm(C, axis=0)
+    zero = norms == 0
+    scaled = C / np.where(zero, 1.0, norms)
+    if C.shape[0] == 0:
+        s, Vt = np.zeros(n), np.eye(n)
+    else:
+        _, s, Vt = np.linalg.svd(scaled, full_matrices=True)
+        s = np.concatenate([s, np.zeros(n - s.size)])
+    smax = s[0] if s.size and s[0] > 0 else 1.0
+    rel = s / smax
+    rank = int(np.sum(rel > max(C.shape) * np.finfo(float).eps * 10)) if C.shape[0] else 0
+    cond = float(smax / s[-1]) if s[-1] > 0 and rank == n else float("inf")
+    weak = []
+    for i in range(n):
+        if rel[i] < 1.0 / cond_limit or zero.any() and i >= n - int(zero.sum()):
+            v = Vt[i]
+            order = np.argsort(-np.abs(v))
+            terms = [f"{v[j]:+.3g}*{names[j]}" for j in order if abs(v[j]) >= 0.05 * np.abs(v).max()]
+            weak.append(" ".join(terms) + f" (s/s_max = {rel[i]:.1e})")
+    for j in np.flatnonzero(zero):
+        msg = f"{names[j]} has no effect on any residual"
+        if msg not in weak:
+            weak.insert(0, msg)
+    ok = rank == n and cond <= cond_limit
+    return IdentifiabilityReport(rank, n, cond, tuple(map(float, s)), tuple(weak), ok)
+
+
+@dataclass(frozen=True)
+class IdentificationResult:
+    """Outcome of an identification (one leg, or several legs stacked).
+
+    Attributes
+    ----------
+    legs : tuple of str
+        The legs identified, in the order of the parameter vector.
+    parameter_names : tuple of str
+        ``"<leg>.<parameter>"`` for every entry of ``x``.
+    x : ndarray, shape (n_legs_sel * n_params,)
+        Identified parameters.
+    x0 : ndarray
+        Starting (nominal) parameters.
+    cov : ndarray
+        Parameter covariance implied by the stated noise model.
+    std : ndarray
+        Standard errors, ``sqrt(diag(cov))``.
+    corr : ndarray
+        Correlation matrix.
+    crb : ndarray
+        Cramér-Rao bound of the design (the covariance of the best unbiased estimator).
+    success : bool
+        Whether the solver converged.
+    status : str
+        Why it stopped.
+    iterations : int
+    cost : float
+        Half the sum of squared (whitened, if weighted) residuals at the solution.
+    residuals : ndarray, shape (N, n_legs_sel)
+        Joint-space residuals ``q_hat - g(r_hat, x)`` (rad or m).
+    chi2_dof : float
+        Sum of squared noise-whitened residuals over degrees of freedom: about 1 when the
+        stated noise is right.
+    outliers : ndarray of int
+        Rows whose whitened residual exceeds 4 (probable outliers).
+    identifiability : IdentifiabilityReport
+    n_poses : int
+    regressor_shape : tuple of int
+        Shape of the stacked identification matrix (rows, parameters).
+    method : str
+    weighted : bool
+    """
+
+    legs: tuple[str, ...]
+    parameter_names: tuple[str, ...]
+    x: np.ndarray
+    x0: np.ndarray
+    cov: np.ndarray
+    std: np.ndarray
+    corr: np.ndarray
+    crb: np.ndarray
+    success: bool
+    status: str
+    iterations: int
+    cost: float
+    residuals: np.ndarray
+    chi2_dof: float
+    outliers: np.ndarray
+    identifiability: IdentifiabilityReport
+    n_poses: int
+    regressor_shape: tuple[int, int]
+    method: str
+    weighted: bool
+    C: np.ndarray = field(repr=False, default=None)
+
+    def leg_values(self, i: int) -> np.ndarray:
+        """Identified parameters of the ``i``-th identified leg."""
+        n = len(self.x) // len(self.legs)
+        return self.x[i * n : (i + 1) * n]
+
+
+def _noise_vectors(model: KinematicModel, noise: NoiseModel) -> tuple[np.ndarray, float]:
+    sp = np.broadcast_to(np.asarray(noise.pose, float), (model.n_pose,)).astype(float)
+    return sp, float(noise.joint)
+
+
+class _Problem:
+    """Residuals, Jacobians and noise covariance of an identification problem."""
+
+    def __init__(self, model, legs, poses, q, noise, weighted):
+        self.model = model
+        self.legs = legs
+        self.poses = poses
+        self.q = q
+        self.weighted = weighted
+        self.sp, self.sq = _noise_vectors(model, noise)
+        self.n = model.n_params
+        self.N = poses.shape[0]
+        self.L = len(legs)
+
+    def evaluate(self, x: np.ndarray):
+        """Residuals (N, L), C (N, L, n) per leg, noise covariance S (N, L, L)."""
+        N, L, n = self.N, self.L, self.n
+        e = np.empty((N, L))
+        C = np.empty((N, L, n))
+        G = np.empty((N, L, self.model.n_pose))
+        for i, k in enumerate(self.legs):
+            phi = x[i * n : (i + 1) * n]
+            qp, Ci, Gi = self.model.leg_jacobians(k, self.poses, phi)
+            e[:, i] = self.q[:, i] - qp
+            C[:, i, :] = Ci
+            G[:, i, :] = Gi
+        S = self.sq**2 * np.eye(L)[None] + np.einsum("nim,m,njm->nij", G, self.sp**2, G)
+        return e, C, S
+
+    def stacked(self, C: np.ndarray) -> np.ndarray:
+        """Block-diagonal stacking: (N, L, n) -> (N, L, L*n)."""
+        N, L, n = C.shape
+        A = np.zeros((N, L, L * n))
+        for i in range(L):
+            A[:, i, i * n : (i + 1) * n] = C[:, i, :]
+        return A
+
+    def whitener(self, S: np.ndarray) -> np.ndarray:
+        """W (N, L, L) with W S W^T = I (inverse Cholesky factor)."""
+        Lc = np.linalg.cholesky(S)
+        return np.linalg.inv(Lc)
+
+
+def identify(
+    model: KinematicModel,
+    legs: Sequence[int | str],
+    poses,
+    joints,
+    initial,
+    *,
+    method: str = "gauss-newton",
+    weighted: bool = False,
+    noise: NoiseModel | None = None,
+    max_iter: int = 50,
+    xtol: float = 1e-12,
+    cond_limit: float = 1e8,
+) -> IdentificationResult:
+    """Identify the parameters of one or several legs from measured poses and joint readings.
+
+    With several legs the problem is solved stacked (the traditional method: one
+    ``(N L) x (n L)`` system); with one leg it is the divide-and-conquer subproblem.
+
+    Parameters
+    ----------
+    model : KinematicModel
+    legs : sequence of int or str
+        The legs identified together.
+    poses : array_like, shape (N, m)
+        Measured poses (SI units).
+    joints : array_like, shape (N, len(legs))
+        Measured joint readings of those legs.
+    initial : array_like, shape (len(legs), n_params)
+        Starting values (usually the nominal parameters).
+    method : {"gauss-newton", "levenberg-marquardt"}
+    weighted : bool
+        Use the errors-in-variables weights ``S^-1`` (generalised least squares).
+    noise : NoiseModel, optional
+        Stated measurement noise; default the mechanism's.
+    max_iter : int
+    xtol : float
+        Stop when the step is below ``xtol * (1 + ||x||)``.
+    cond_limit : float
+        Refuse problems whose column-scaled condition number exceeds this.
+
+    Raises
+    ------
+    IdentifiabilityError
+        When the design leaves a parameter combination unobservable (the report names it).
+    UnreachablePoseError
+        When a measured pose is out of a leg's reach for the current estimate.
+    DataError
+        On inconsistent shapes or too few poses.
+    """
+    if method not in METHODS:
+        raise DataError(f"unknown identification method {method!r}; choose one of {list(METHODS)}")
+    legs = [model.leg_index(k) for k in legs]
+    poses = np.asarray(poses, float)
+    joints = np.asarray(joints, float).reshape(poses.shape[0], len(legs))
+    x0 = np.asarray(initial, float).reshape(-1)
+    n = model.n_params
+    if x0.size != n * len(legs):
+        raise DataError(f"initial values: expected {len(legs)} x {n} parameters, got {x0.size}")
+    if poses.shape[0] < n:
+        names = ", ".join(model.legs[k] for k in legs)
+        raise DataError(
+            f"leg(s) {names}: {poses.shape[0]} poses cannot identify {n} parameters per leg; "
+            f"measure at least {n} (two to three times as many is the rule of thumb)"
+        )
+    noise = noise or model.spec.noise
+    prob = _Problem(model, legs, poses, joints, noise, weighted)
+    names = tuple(f"{model.legs[k]}.{p}" for k in legs for p in model.parameter_names)
+
+    def linear_system(x):
+        e, C, S = prob.evaluate(x)
+        A = prob.stacked(C)
+        if weighted:
+            W = prob.whitener(S)
+            return np.einsum("nij,nj->ni", W, e).reshape(-1), np.einsum("nij,njk->nik", W, A).reshape(-1, x.size), (e, C, S, A)
+        return e.reshape(-1), A.reshape(-1, x.size), (e, C, S, A)
+
+    # refuse an unobservable design before iterating
+    _, A0, _ = linear_system(x0)
+    report = identifiability(A0, names, cond_limit=cond_limit)
+    if not report.identifiable:
+        raise IdentifiabilityError(
+            f"{model.name}, leg(s) {', '.join(model.legs[k] for k in legs)}: the identification "
+            f"matrix at {poses.shape[0]} poses is {'rank deficient' if report.rank < report.n_parameters else 'ill conditioned'}: {report}",
+            report=report,
+        )
+
+    x = x0.copy()
+    status, success, it = "maximum number of iterations reached", False, 0
+    if method == "gauss-newton":
+        for it in range(1, max_iter + 1):
+            b, A, _ = linear_system(x)
+            step = np.linalg.lstsq(A, b, rcond=None)[0]
+            if not np.isfinite(step).all():
+                status = "diverged: non-finite Gauss-Newton step"
+                break
+            x = x + step
+            if np.linalg.norm(step) <= xtol * (1.0 + np.linalg.norm(x)):
+                status, success = f"converged: step below xtol={xtol:g}", True
+                break
+    else:
+        from scipy.optimize import least_squares
+
+        def fun(xx):
+            return linear_system(xx)[0]
+
+        def jac(xx):
+            return -linear_system(xx)[1]
+
+        sol = least_squares(fun, x, jac=jac, method="lm", xtol=xtol, ftol=1e-15, gtol=1e-15, max_nfev=max_iter * 10)
+        x, it, success = sol.x, int(sol.nfev), bool(sol.success)
+        status = ("converged: " if success else "not converged: ") + str(sol.message)
+
+    b, A, (e, C, S, Ast) = linear_system(x)
+    N, L = e.shape
+    report = identifiability(A, names, cond_limit=cond_limit)
+    W = prob.whitener(S)
+    Aw = np.einsum("nij,njk->nik", W, Ast).reshape(-1, x.size)
+    crb = np.linalg.inv(Aw.T @ Aw)
+    if weighted:
+        cov = crb
+    else:
+        Araw = Ast.reshape(-1, x.size)
+        H = np.linalg.inv(Araw.T @ Araw)
+        # sandwich: H A^T S A H with S block diagonal per pose
+        meat = np.einsum("nip,nij,njq->pq", Ast, S, Ast)
+        cov = H @ meat @ H
+    std = np.sqrt(np.diag(cov))
+    corr = cov / np.outer(std, std)
+    white = np.einsum("nij,nj->ni", W, e)
+    dof = max(N * L - x.size, 1)
+    chi2 = float((white**2).sum() / dof)
+    outliers = np.flatnonzero(np.abs(white).max(axis=1) > 4.0)
+    return IdentificationResult(
+        legs=tuple(model.legs[k] for k in legs),
+        parameter_names=names,
+        x=x,
+        x0=x0,
+        cov=cov,
+        std=std,
+        corr=corr,
+        crb=crb,
+        success=success,
+        status=status,
+        iterations=it,
+        cost=0.5 * float(b @ b),
+        residuals=e,
+        chi2_dof=chi2,
+        outliers=outliers,
+        identifiability=report,
+        n_poses=N,
+        regressor_shape=(N * L, x.size),
+        method=method,
+        weighted=weighted,
+        C=C,
+    )
+
+
+class LegIdentifier:
+    """Identify one leg's parameters, in scikit-learn's estimator shape.
+
+    Parameters
+    ----------
+    model : KinematicModel
+    leg : int or str
+    method, weighted, noise, max_iter, xtol, cond_limit
+        As in :func:`identify`.
+
+    Attributes
+    ----------
+    params_ : ndarray
+        Identified parameters (after :meth:`fit`).
+    std_ : ndarray
+        Their standard errors.
+    result_ : IdentificationResult
+        Everything else.
+    """
+
+    def __init__(self, model: KinematicModel, leg: int | str, *, method: str = "gauss-newton",
+                 weighted: bool = False, noise: NoiseModel | None = None, max_iter: int = 50,
+                 xtol: float = 1e-12, cond_limit: float = 1e8):
+        self.model = model
+        self.leg = leg
+        self.method = method
+        self.weighted = weighted
+        self.noise = noise
+        self.max_iter = max_iter
+        self.xtol = xtol
+        self.cond_limit = cond_limit
+
+    def fit(self, poses, joints, initial=None) -> LegIdentifier:
+        """Identify from measured poses ``(N, m)`` and this leg's joint readings ``(N,)``."""
+        k = self.model.leg_index(self.leg)
+        x0 = self.model.nominal.array[k] if initial is None else initial
+        self.result_ = identify(
+            self.model, [k], poses, np.asarray(joints, float).reshape(-1, 1), np.asarray(x0).reshape(1, -1),
+            method=self.method, weighted=self.weighted, noise=self.noise, max_iter=self.max_iter,
+            xtol=self.xtol, cond_limit=self.cond_limit,
+        )
+        return self
+
+    def _check(self) -> IdentificationResult:
+        if not hasattr(self, "result_"):
+            raise NotFittedError("this LegIdentifier is not fitted yet; call fit(poses, joints) first")
+        return self.result_
+
+    @property
+    def params_(self) -> np.ndarray:
+        """Identified parameters."""
+        return self._check().x
+
+    @property
+    def std_(self) -> np.ndarray:
+        """Standard errors of the identified parameters."""
+        return self._check().std
+
+
+# re-exported for callers that catch it around identify()
+UnreachablePoseError = UnreachablePoseError
