@@ -1,0 +1,417 @@
+"""``pmcal simulate``, ``pmcal compare`` and ``pmcal demo``: calibration on a virtual mechanism.
+
+All quantities are SI: lengths in metres (m), angles in radians (rad); dimensionless gains
+carry the unit ``1``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..exceptions import DataError
+from ..model import KinematicModel, build_model
+from ..parameters import ParameterSet
+from ..protocol import CRITERIA, STRATEGIES, CalibrationProtocol, CalibrationResult
+from ..simulation import VirtualMechanism, disturbed_parameters
+from ..types import NoiseModel
+
+__all__ = ["register", "cmd_simulate", "cmd_compare", "cmd_demo", "run_simulation", "format_summary",
+           "format_compare"]
+
+_METHODS = ("gauss-newton", "levenberg-marquardt")
+_DEMO_MECHANISM = "planar-5r"
+_DEMO_POSES = 18
+_DEMO_SIGMA = 1e-4
+_SI = "All quantities are SI: metres (m) and radians (rad)."
+
+
+# -- argument parsing --------------------------------------------------------------------------
+def _common(p: argparse.ArgumentParser, *, strategy: bool) -> None:
+    p.add_argument("mechanism", help="registered mechanism name (see `pmcal list`)")
+    if strategy:
+        p.add_argument("--strategy", choices=[*STRATEGIES, "both"], default="both",
+                       help="calibration strategy to run (default: both)")
+    p.add_argument("--poses-per-leg", type=int, default=18, metavar="N",
+                   help="poses designed per leg; the traditional strategy designs N * legs common poses, "
+                        "so both measure as many poses (default: 18)")
+    p.add_argument("--seed", type=int, default=0, metavar="S",
+                   help="seed of every random draw: candidate poses, noise, real parameters (default: 0)")
+    p.add_argument("--noise", type=float, default=None, metavar="SIGMA",
+                   help="standard deviation of the measurement noise, the same for every pose coordinate "
+                        "(m or rad) and joint reading (rad); default: the plugin's noise model")
+    p.add_argument("--margin", type=float, default=None, metavar="M",
+                   help="conditioning margin of the usable workspace, in [0, 1) (default: the plugin's)")
+    p.add_argument("--weighted", action="store_true",
+                   help="errors-in-variables weighted least squares (uses the noise model)")
+    p.add_argument("--pooled", action="store_true",
+                   help="divide and conquer only: every leg is identified from every measured pose")
+    p.add_argument("--criterion", choices=CRITERIA, default="O1",
+                   help="pose-design criterion: O1 observability index (D-optimal) or I "
+                        "(mean predicted positioning error over the workspace); default O1")
+    p.add_argument("--real-sigma", type=float, default=None, metavar="S",
+                   help="draw fresh real parameters: nominal plus Gaussian disturbances of standard "
+                        "deviation S (m for lengths, rad for angles); default: the plugin's embedded real ones")
+    p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
+    p.add_argument("--quiet", action="store_true", help="print only one line per strategy; no progress bar")
+
+
+def register(sub) -> None:
+    """Add ``simulate``, ``compare`` and ``demo``."""
+    p = sub.add_parser(
+        "simulate",
+        help="calibrate a virtual mechanism (simulated measurements) and report the result (SI units: m, rad)",
+        description="Design poses, simulate noisy measurements on a virtual real mechanism, identify its "
+                    "parameters and evaluate the positioning accuracy over the usable workspace. " + _SI,
+    )
+    _common(p, strategy=True)
+    p.add_argument("--method", choices=_METHODS, default="gauss-newton",
+                   help="least-squares solver (default: gauss-newton)")
+    p.add_argument("--plots", type=Path, default=None, metavar="DIR",
+                   help="write figures (parameter errors, error maps) to DIR (needs matplotlib)")
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser(
+        "compare",
+        help="Monte Carlo comparison of divide and conquer and the traditional method at equal numbers "
+             "of measured poses (SI units: m, rad)",
+        description="Run both strategies TRIALS times with fresh measurement noise on the same designed "
+                    "poses and compare parameter errors, reported standard errors, the Cramer-Rao bound "
+                    "and the workspace RMS positioning error after calibration. " + _SI,
+    )
+    _common(p, strategy=False)
+    p.add_argument("--trials", type=int, required=True, metavar="T", help="Monte Carlo trials per strategy")
+    p.add_argument("--no-evaluate", action="store_true",
+                   help="skip the workspace RMS positioning error (m) of every trial (faster)")
+    p.set_defaults(func=cmd_compare)
+
+    p = sub.add_parser(
+        "demo",
+        help="the paper's planar 5R study: both strategies, summary table and figures (SI units: m, rad)",
+        description="Calibrate the planar 5R of Durango et al. (2010) with its Table 2 real parameters, "
+                    "18 poses per leg and noise sigma 1e-4 (m, rad), by divide and conquer and by the "
+                    "traditional method; print the summary and write figures. " + _SI,
+    )
+    p.add_argument("--out", type=Path, default=Path("pmcal-demo"), metavar="DIR",
+                   help="folder the figures are written to (default: ./pmcal-demo)")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of every random draw (default: 0)")
+    p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
+    p.add_argument("--quiet", action="store_true", help="print only one line per strategy")
+    p.set_defaults(func=cmd_demo)
+
+
+# -- shared pieces -----------------------------------------------------------------------------
+def _noise(model: KinematicModel, sigma: float | None) -> NoiseModel:
+    if sigma is None:
+        return model.spec.noise
+    if not math.isfinite(sigma) or sigma < 0:
+        raise DataError(f"--noise must be a finite standard deviation >= 0 (m, rad), got {sigma}")
+    return NoiseModel(pose=float(sigma), joint=float(sigma))
+
+
+def _noise_dict(noise: NoiseModel) -> dict[str, Any]:
+    pose = np.asarray(noise.pose, float)
+    return {"pose": float(pose) if pose.ndim == 0 else pose.tolist(), "joint": float(noise.joint)}
+
+
+def _real(model: KinematicModel, real_sigma: float | None, seed: int) -> tuple[ParameterSet, dict]:
+    if real_sigma is None:
+        if model.default_real is not None:
+            return model.default_real, {"source": "plugin"}
+        return model.nominal, {"source": "nominal"}
+    if not math.isfinite(real_sigma) or real_sigma < 0:
+        raise DataError(f"--real-sigma must be a finite standard deviation >= 0, got {real_sigma}")
+    real = disturbed_parameters(model, real_sigma, np.random.SeedSequence([int(seed), 7_000]))
+    return real, {"source": "disturbed", "sigma": float(real_sigma)}
+
+
+def _check_counts(model: KinematicModel, poses_per_leg: int) -> None:
+    if poses_per_leg < model.n_params:
+        raise DataError(
+            f"--poses-per-leg {poses_per_leg} is fewer than the {model.n_params} parameters of each leg of "
+            f"{model.name}: use at least {model.n_params} (two to three times as many is the rule of thumb)"
+        )
+
+
+def _finite(obj: Any) -> Any:
+    """``obj`` with non-finite floats replaced by None (strict JSON)."""
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _finite(obj.tolist())
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def _dump(doc: dict) -> None:
+    print(json.dumps(_finite(doc), indent=2, allow_nan=False))
+
+
+def run_simulation(model: KinematicModel, strategies: list[str], *, poses_per_leg: int = 18, seed: int = 0,
+                   noise: NoiseModel | None = None, real: ParameterSet | None = None, margin: float | None = None,
+                   weighted: bool = False, pooled: bool = False, criterion: str = "O1",
+                   method: str = "gauss-newton") -> dict[str, CalibrationResult]:
+    """Calibrate a virtual mechanism with each strategy on the same truth and noise model.
+
+    Parameters
+    ----------
+    model : KinematicModel
+    strategies : list of str
+    poses_per_leg, seed, margin, weighted, criterion, method
+        As in :class:`~pmcal.protocol.CalibrationProtocol`.
+    noise : NoiseModel, optional
+        True and stated measurement noise (m, rad); default the mechanism's.
+    real : ParameterSet, optional
+        The virtual mechanism's real parameters; default the plugin's embedded ones.
+    pooled : bool
+        Applied to divide and conquer only.
+
+    Returns
+    -------
+    dict
+        ``{strategy: CalibrationResult}``.
+    """
+    noise = noise or model.spec.noise
+    source = VirtualMechanism(model, real, noise)
+    out = {}
+    for s in strategies:
+        proto = CalibrationProtocol(model, strategy=s, poses_per_leg=poses_per_leg, criterion=criterion,
+                                    pooled=pooled and s == "divide-and-conquer", weighted=weighted,
+                                    method=method, margin=margin, noise=noise, seed=seed)
+        out[s] = proto.run(source)
+    return out
+
+
+def _units(model: KinematicModel) -> list[str]:
+    return [p.unit for p in model.spec.leg.parameters]
+
+
+def format_summary(model: KinematicModel, results: dict[str, CalibrationResult], *, quiet: bool = False) -> str:
+    """The readable summary table of a simulation (SI units).
+
+    Parameters
+    ----------
+    model : KinematicModel
+    results : dict
+        ``{strategy: CalibrationResult}``.
+    quiet : bool
+        One line per strategy only.
+    """
+    lines: list[str] = []
+    units = _units(model)
+    for name, res in results.items():
+        d = res.to_dict()
+        acc = res.accuracy
+        if quiet:
+            tail = (f"RMS {acc['rms_before']:.3e} m -> {acc['rms_after']:.3e} m" if acc else "no truth to evaluate")
+            lines.append(f"{name}: {d['poses_measured']} poses, {d['measurements']} numbers measured; {tail}")
+            continue
+        lines.append(f"== {name} ==")
+        lines.append(f"measured: {d['poses_measured']} poses, {d['measurements']} numbers "
+                     f"(pose coordinates and joint readings)")
+        for leg in d["legs"]:
+            conv = "yes" if leg["converged"] else "NO"
+            designed = "common poses" if name == "traditional" else "poses designed for it"
+            lines.append(f"  leg {leg['leg']}: {leg['poses']} {designed}, converged {conv}, "
+                         f"{leg['iterations']} iterations, O1 {leg['observability']['O1']:.4g}")
+            lines.append(f"    {'parameter':12s} {'nominal':>13s} {'real':>13s} {'estimated':>13s} "
+                         f"{'std':>10s} {'error':>10s}")
+            for j, p in enumerate(leg["parameters"]):
+                label = f"{p['name']} [{units[j]}]"
+                real = p.get("real")
+                real_s = f"{real:13.7g}" if real is not None else f"{'-':>13s}"
+                err_s = f"{p['estimated'] - real:10.2e}" if real is not None else f"{'-':>10s}"
+                lines.append(f"    {label:12s} {p['nominal']:13.7g} {real_s} {p['estimated']:13.7g} "
+                             f"{p['std']:10.2e} {err_s}")
+        if acc:
+            lines.append(f"  accuracy over the usable workspace ({acc['points']} points), position error:")
+            lines.append(f"    before: RMS {acc['rms_before']:.3e} m, max {acc['max_before']:.3e} m")
+            lines.append(f"    after:  RMS {acc['rms_after']:.3e} m, max {acc['max_after']:.3e} m")
+            if "orientation" in acc:
+                o = acc["orientation"]
+                lines.append(f"    orientation: RMS {o['rms_before']:.3e} rad -> {o['rms_after']:.3e} rad, "
+                             f"max {o['max_before']:.3e} rad -> {o['max_after']:.3e} rad")
+        c = res.cost
+        shapes = ", ".join(f"{a}x{b}" for a, b in c["regressor"])
+        lines.append("  cost (Table 3): normal matrices " + shapes
+                     + f"; inversion cost sum(n^3) = {c['inversion_cost']}"
+                     + f"; identification rows {c['identification_rows']}; measured numbers {c['measurements']}")
+        lines.append("")
+    if not quiet:
+        lines.append("error = estimated - real; std = reported standard error. Units: m, rad, 1 (gains).")
+    return "\n".join(lines).rstrip("\n")
+
+
+def _simulation_doc(model: KinematicModel, results: dict[str, CalibrationResult], seed: int, noise: NoiseModel,
+                    real_info: dict, margin: float | None) -> dict:
+    first = next(iter(results.values()))
+    return {
+        "mechanism": model.name,
+        "seed": seed,
+        "units": "SI (m, rad)",
+        "workspace": first.workspace if first else model.workspace(margin).describe(),
+        "noise": _noise_dict(noise),
+        "real": real_info,
+        "options": first.options,
+        "strategies": {name: res.to_dict() for name, res in results.items()},
+    }
+
+
+def _plots(model: KinematicModel, results: dict[str, CalibrationResult], out: Path) -> list[str]:
+    from .. import plots
+
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [plots.plot_parameter_errors(results, out / "parameter_errors.png")]
+    for name, res in results.items():
+        if res.real is not None:
+            paths.append(plots.plot_error_map(model, res, out / f"error_map_{name}.png"))
+    return [str(p) for p in paths]
+
+
+def _have_matplotlib() -> bool:
+    return importlib.util.find_spec("matplotlib") is not None
+
+
+# -- commands ----------------------------------------------------------------------------------
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """Calibrate a virtual mechanism and print the summary (or JSON)."""
+    model = build_model(args.mechanism)
+    _check_counts(model, args.poses_per_leg)
+    noise = _noise(model, args.noise)
+    real, real_info = _real(model, args.real_sigma, args.seed)
+    strategies = list(STRATEGIES) if args.strategy == "both" else [args.strategy]
+    results = run_simulation(model, strategies, poses_per_leg=args.poses_per_leg, seed=args.seed, noise=noise,
+                             real=real, margin=args.margin, weighted=args.weighted, pooled=args.pooled,
+                             criterion=args.criterion, method=args.method)
+    figures: list[str] = []
+    if args.plots is not None:
+        if not _have_matplotlib():
+            raise DataError("--plots needs matplotlib: pip install 'pmcal[plot]'")
+        figures = _plots(model, results, args.plots)
+    if args.json:
+        doc = _simulation_doc(model, results, args.seed, noise, real_info, args.margin)
+        if args.plots is not None:
+            doc["figures"] = figures
+        _dump(doc)
+        return 0
+    print(format_summary(model, results, quiet=args.quiet))
+    for f in figures:
+        print(f"wrote {f}")
+    return 0
+
+
+def format_compare(mc) -> str:
+    """The text report of :func:`~pmcal.monte_carlo` (SI units), ending with a plain verdict."""
+    d = mc.to_dict()
+    lines = [f"Monte Carlo on {d['mechanism']}: {d['trials']} trials per strategy, seed {d['seed']}, "
+             f"{d['settings']['poses_per_leg']} poses per leg"]
+    strategies = list(mc.statistics)
+    for name in strategies:
+        e = d["strategies"][name]
+        lines.append(f"== {name} == ({e['measured_poses']} poses measured, {e['converged']}/{d['trials']} converged)")
+        if "rms_after" in e:
+            r = e["rms_after"]
+            lines.append(f"  workspace RMS position error after calibration: median {r['median']:.3e} m, "
+                         f"p95 {r['p95']:.3e} m")
+        lines.append(f"    {'leg':6s} {'param':8s} {'error std':>10s} {'predicted':>10s} {'CRB':>10s} "
+                     f"{'std/pred':>9s} {'std/CRB':>8s}")
+        for leg in e["legs"]:
+            for p in leg["parameters"]:
+                lines.append(f"    {leg['leg']:6s} {p['name']:8s} {p['error_std']:10.3e} {p['predicted_std']:10.3e} "
+                             f"{p['crb']:10.3e} {p['std_over_predicted']:9.3f} {p['std_over_crb']:8.3f}")
+    lines.append("(error std: spread of estimated - real over the trials; predicted: median reported standard "
+                 "error; CRB: Cramer-Rao bound; SI units of each parameter)")
+    if len(strategies) == 2:
+        a, b = strategies
+        sa, sb = mc.statistics[a], mc.statistics[b]
+        verdict = []
+        if sa.rms_after.size and sb.rms_after.size:
+            ma, mb = float(np.median(sa.rms_after)), float(np.median(sb.rms_after))
+            if ma == mb:
+                verdict.append(f"Both strategies had the same median workspace RMS ({ma:.3e} m)")
+            else:
+                lo, hi = (a, b) if ma < mb else (b, a)
+                mlo, mhi = min(ma, mb), max(ma, mb)
+                verdict.append(f"{lo} had the lower median workspace RMS after calibration "
+                               f"({mlo:.3e} m against {mhi:.3e} m for {hi}, a factor {mhi / mlo:.2f})")
+        stda, stdb = sa.error_std.ravel(), sb.error_std.ravel()
+        total = stda.size
+        na, nb = int((stda < stdb).sum()), int((stdb < stda).sum())
+        verdict.append(f"{a} had the lower parameter error std on {na} of the {total} parameters and "
+                       f"{b} on {nb}" + (f" ({total - na - nb} tied)" if total - na - nb else ""))
+        lines.append("; ".join(verdict) + ".")
+    return "\n".join(lines)
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    """Monte Carlo comparison of the strategies."""
+    from ..montecarlo import monte_carlo
+
+    model = build_model(args.mechanism)
+    _check_counts(model, args.poses_per_leg)
+    if args.trials < 2:
+        raise DataError(f"--trials must be at least 2 to estimate a spread, got {args.trials}")
+    noise = _noise(model, args.noise)
+    if args.real_sigma is not None and (not math.isfinite(args.real_sigma) or args.real_sigma < 0):
+        raise DataError(f"--real-sigma must be a finite standard deviation >= 0, got {args.real_sigma}")
+    mc = monte_carlo(model, trials=args.trials, seed=args.seed, poses_per_leg=args.poses_per_leg, noise=noise,
+                     real_sigma=args.real_sigma, weighted=args.weighted, pooled=args.pooled,
+                     criterion=args.criterion, margin=args.margin, evaluate=not args.no_evaluate,
+                     progress=not (args.json or args.quiet))
+    if args.json:
+        _dump(mc.to_dict())
+        return 0
+    text = format_compare(mc)
+    print(text.splitlines()[-1] if args.quiet else text)
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """The paper's 5R study on the embedded defaults."""
+    t0 = time.perf_counter()
+    model = build_model(_DEMO_MECHANISM)
+    noise = NoiseModel(pose=_DEMO_SIGMA, joint=_DEMO_SIGMA)
+    real, real_info = _real(model, None, args.seed)
+    results = run_simulation(model, list(STRATEGIES), poses_per_leg=_DEMO_POSES, seed=args.seed, noise=noise,
+                             real=real)
+    figures: list[str] = []
+    note = None
+    if _have_matplotlib():
+        figures = _plots(model, results, args.out)
+    else:
+        note = "matplotlib is not installed, so no figures were written (pip install 'pmcal[plot]')"
+    elapsed = time.perf_counter() - t0
+    if args.json:
+        doc = _simulation_doc(model, results, args.seed, noise, real_info, None)
+        doc["figures"] = figures
+        doc["elapsed_s"] = elapsed
+        if note:
+            doc["note"] = note
+        _dump(doc)
+        return 0
+    if not args.quiet:
+        print(f"pmcal demo: {model.name}, Table 2 real parameters, {_DEMO_POSES} poses per leg, "
+              f"noise sigma {_DEMO_SIGMA:g} (m, rad), seed {args.seed}")
+        print()
+    print(format_summary(model, results, quiet=args.quiet))
+    if note:
+        print(note)
+    for f in figures:
+        print(f"wrote {f}")
+    if not args.quiet:
+        print(f"done in {elapsed:.1f} s")
+    sys.stdout.flush()
+    return 0
