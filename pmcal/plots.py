@@ -166,7 +166,7 @@ def plot_error_map(model: KinematicModel, result: CalibrationResult, path, n: in
     xname, yname = model.pose_names[cx], model.pose_names[cy]
     planar = model.n_pose == 2
     desc = ws.describe()
-    fig = _figure(figsize=(11.0, 4.8))
+    fig = _figure(figsize=(11.0, 5.2))
     axes = fig.subplots(1, 2)
     for ax, err, label in ((axes[0], before, "before (nominal model)"), (axes[1], after, "after calibration")):
         scale, unit = _length_scale(err)
@@ -194,7 +194,7 @@ def plot_error_map(model: KinematicModel, result: CalibrationResult, path, n: in
         for i, lo in enumerate(result.legs):
             ax.plot(lo.poses[:, cx], lo.poses[:, cy], markers[i % len(markers)], mfc="w", mec="k", ms=6,
                     ls="none", label=f"poses of leg {lo.leg}")
-    ax.legend(fontsize="x-small", loc="lower right")
+    ax.legend(fontsize="x-small", loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=3, frameon=False)
     fig.suptitle(f"{result.mechanism}, {_LABELS.get(result.strategy, result.strategy)}: local positioning error")
     return _save(fig, path)
 

@@ -47,7 +47,8 @@ def _common(p: argparse.ArgumentParser, *, strategy: bool) -> None:
                    help="seed of every random draw: candidate poses, noise, real parameters (default: 0)")
     p.add_argument("--noise", type=float, default=None, metavar="SIGMA",
                    help="standard deviation of the measurement noise, the same for every pose coordinate "
-                        "(m or rad) and joint reading (rad); default: the plugin's noise model")
+                        "(m or rad) and joint reading (rad); default: the plugin's noise model. With 0 the "
+                        "measurements are exact and the plugin's noise model is stated for covariances")
     p.add_argument("--margin", type=float, default=None, metavar="M",
                    help="conditioning margin of the usable workspace, in [0, 1) (default: the plugin's)")
     p.add_argument("--weighted", action="store_true",
@@ -160,6 +161,18 @@ def _dump(doc: dict) -> None:
     print(json.dumps(_finite(doc), indent=2, allow_nan=False))
 
 
+def _stated(model: KinematicModel, noise: NoiseModel) -> NoiseModel:
+    """The noise stated to the identification (weights, covariances, Cramer-Rao bound).
+
+    It is the true noise, except that a noise-free simulation states the plugin's noise model:
+    the covariances need a positive definite noise covariance.
+    """
+    pose = np.asarray(noise.pose, float)
+    if float(noise.joint) > 0 and np.all(pose > 0):
+        return noise
+    return model.spec.noise
+
+
 def run_simulation(model: KinematicModel, strategies: list[str], *, poses_per_leg: int = 18, seed: int = 0,
                    noise: NoiseModel | None = None, real: ParameterSet | None = None, margin: float | None = None,
                    weighted: bool = False, pooled: bool = False, criterion: str = "O1",
@@ -173,7 +186,8 @@ def run_simulation(model: KinematicModel, strategies: list[str], *, poses_per_le
     poses_per_leg, seed, margin, weighted, criterion, method
         As in :class:`~pmcal.protocol.CalibrationProtocol`.
     noise : NoiseModel, optional
-        True and stated measurement noise (m, rad); default the mechanism's.
+        True measurement noise (m, rad); default the mechanism's. It is also the stated noise
+        (weights, covariances), except when it is zero: then the mechanism's is stated.
     real : ParameterSet, optional
         The virtual mechanism's real parameters; default the plugin's embedded ones.
     pooled : bool
@@ -190,7 +204,7 @@ def run_simulation(model: KinematicModel, strategies: list[str], *, poses_per_le
     for s in strategies:
         proto = CalibrationProtocol(model, strategy=s, poses_per_leg=poses_per_leg, criterion=criterion,
                                     pooled=pooled and s == "divide-and-conquer", weighted=weighted,
-                                    method=method, margin=margin, noise=noise, seed=seed)
+                                    method=method, margin=margin, noise=_stated(model, noise), seed=seed)
         out[s] = proto.run(source)
     return out
 
@@ -264,6 +278,7 @@ def _simulation_doc(model: KinematicModel, results: dict[str, CalibrationResult]
         "units": "SI (m, rad)",
         "workspace": first.workspace if first else model.workspace(margin).describe(),
         "noise": _noise_dict(noise),
+        "stated_noise": _noise_dict(_stated(model, noise)),
         "real": real_info,
         "options": first.options,
         "strategies": {name: res.to_dict() for name, res in results.items()},
@@ -365,6 +380,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
     if args.trials < 2:
         raise DataError(f"--trials must be at least 2 to estimate a spread, got {args.trials}")
     noise = _noise(model, args.noise)
+    if _stated(model, noise) is not noise:
+        raise DataError("compare needs a positive --noise (m, rad): without noise there is no spread to compare")
     if args.real_sigma is not None and (not math.isfinite(args.real_sigma) or args.real_sigma < 0):
         raise DataError(f"--real-sigma must be a finite standard deviation >= 0, got {args.real_sigma}")
     mc = monte_carlo(model, trials=args.trials, seed=args.seed, poses_per_leg=args.poses_per_leg, noise=noise,
