@@ -25,7 +25,14 @@ from .exceptions import (
     UnreachablePoseError,
     WorkspaceError,
 )
+from .design import DesignResult, exchange_design, exhaustive_design, naive_exchange_design, observability_indices
+from .evaluation import accuracy, error_sensitivity, positioning_errors, predicted_errors, prediction_matrix
+from .identification import IdentifiabilityReport, IdentificationResult, LegIdentifier, identifiability, identify
+from .measurements import Measurements, MeasurementSource
 from .model import KinematicModel, LegDerivatives, build_model
+from .montecarlo import MonteCarloResult, StrategyStatistics, monte_carlo
+from .protocol import CalibrationProtocol, CalibrationResult, LegOutcome, SerialExecutor
+from .simulation import VirtualMechanism, disturbed_parameters
 from .parameters import ParameterSet
 from .plugin import hookimpl, hookspec
 from .registry import PluginFailure, PluginInfo, Registry, get_mechanism, get_registry, list_mechanisms
@@ -62,6 +69,35 @@ __all__ = [
     "build_model",
     "mechanism_graph",
     "mobility",
+    # pose design
+    "observability_indices",
+    "exchange_design",
+    "naive_exchange_design",
+    "exhaustive_design",
+    "DesignResult",
+    # identification
+    "identify",
+    "identifiability",
+    "IdentificationResult",
+    "IdentifiabilityReport",
+    "LegIdentifier",
+    # protocol, simulation, evaluation
+    "Measurements",
+    "MeasurementSource",
+    "CalibrationProtocol",
+    "CalibrationResult",
+    "LegOutcome",
+    "SerialExecutor",
+    "VirtualMechanism",
+    "disturbed_parameters",
+    "accuracy",
+    "positioning_errors",
+    "error_sensitivity",
+    "prediction_matrix",
+    "predicted_errors",
+    "monte_carlo",
+    "MonteCarloResult",
+    "StrategyStatistics",
     # workspaces
     "Workspace",
     "DiscWorkspace",
