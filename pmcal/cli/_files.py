@@ -1,0 +1,208 @@
+"""``pmcal design``, ``pmcal identify`` and ``pmcal evaluate``: the real-robot file workflow.
+
+Plans and measurements are CSV files, parameters JSON files, all in SI units (m, rad). Every
+failure prints one line naming the file, line and column (or leg and parameter) and exits with
+status 2; output files are written atomically, so a failure leaves an existing file untouched.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from ..calibrate import design_plan, evaluate_parameters, identify_measurements, predicted_error_map
+from ..exceptions import DataError
+from ..io import read_measurements, read_parameters, write_parameters, write_plan
+from ..model import build_model
+from ..protocol import CRITERIA, STRATEGIES
+from ..types import NoiseModel
+
+_UNITS = "All quantities are SI units: lengths in metres (m), angles in radians (rad)."
+
+
+def register(sub) -> None:
+    """Add ``design``, ``identify`` and ``evaluate``."""
+    p = sub.add_parser(
+        "design",
+        help="design the poses to measure on the real mechanism; write a plan CSV (SI units)",
+        description="Design the calibration poses and write a plan CSV: columns leg, the pose "
+                    "coordinates and q<leg> holding the nominal joint commands, to be filled in with the "
+                    "measured values. " + _UNITS,
+    )
+    p.add_argument("mechanism", help="registered mechanism name (see `pmcal list`)")
+    p.add_argument("--poses-per-leg", type=int, default=18, metavar="N",
+                   help="poses per leg (traditional: N * legs common poses); default 18")
+    p.add_argument("--strategy", choices=STRATEGIES, default="divide-and-conquer", help="default divide-and-conquer")
+    p.add_argument("--criterion", choices=CRITERIA, default="O1",
+                   help="O1: observability index (D-optimal); I: predicted positioning error (I-optimal)")
+    p.add_argument("--nominal", metavar="FILE", help="parameter JSON file (e.g. a previous calibration) to design and command with")
+    p.add_argument("--seed", type=int, default=0, help="seed of the candidate draw and exchange starts; default 0")
+    p.add_argument("--margin", type=float, default=None, metavar="M",
+                   help="conditioning margin of the usable workspace (dimensionless, 0..1); default the plugin's")
+    p.add_argument("-o", "--output", required=True, metavar="PLAN.csv", help="plan file to write")
+    p.set_defaults(func=cmd_design)
+
+    p = sub.add_parser(
+        "identify",
+        help="identify the parameters from a measurement CSV; write a calibrated parameter JSON (SI units)",
+        description="Identify every leg's parameters from measured poses and joint readings. " + _UNITS,
+    )
+    p.add_argument("mechanism", help="registered mechanism name (see `pmcal list`)")
+    p.add_argument("measurements", help="measurement CSV (columns leg, pose coordinates, q<leg>; SI units)")
+    p.add_argument("--strategy", choices=STRATEGIES, default="divide-and-conquer", help="default divide-and-conquer")
+    p.add_argument("--weighted", action="store_true", help="errors-in-variables weighted least squares")
+    p.add_argument("--pooled", action="store_true", help="divide and conquer: every leg uses every row")
+    p.add_argument("--nominal", metavar="FILE", help="parameter JSON file to start from (default: the plugin's nominal)")
+    p.add_argument("--sigma-pose", type=float, default=None, metavar="S",
+                   help="standard deviation of each measured pose coordinate (m or rad); default the plugin's")
+    p.add_argument("--sigma-joint", type=float, default=None, metavar="S",
+                   help="standard deviation of each joint reading (rad or m); default the plugin's")
+    p.add_argument("--margin", type=float, default=None, metavar="M",
+                   help="conditioning margin of the usable workspace the poses must lie in; default the plugin's")
+    p.add_argument("--json", action="store_true", help="print the report as one JSON document")
+    p.add_argument("-o", "--output", required=True, metavar="CALIBRATED.json",
+                   help="parameter file to write (values, std, covariance and the report)")
+    p.set_defaults(func=cmd_identify)
+
+    p = sub.add_parser(
+        "evaluate",
+        help="predicted positioning error (m) of calibrated parameters; residuals of held-out measurements",
+        description="Evaluate a calibrated parameter file: the positioning error its covariance predicts "
+                    "over the usable workspace, and the joint-space residuals of held-out measurements. " + _UNITS,
+    )
+    p.add_argument("mechanism", help="registered mechanism name (see `pmcal list`)")
+    p.add_argument("--params", required=True, metavar="CALIBRATED.json", help="parameter JSON file")
+    p.add_argument("--measurements", metavar="HELD-OUT.csv", help="held-out measurement CSV (SI units)")
+    p.add_argument("--margin", type=float, default=None, metavar="M",
+                   help="conditioning margin of the evaluation workspace; default the plugin's")
+    p.add_argument("--points", type=int, default=500, metavar="N", help="about N workspace grid points; default 500")
+    p.add_argument("--plots", metavar="DIR", help="write a map of the expected error (needs matplotlib)")
+    p.add_argument("--json", action="store_true", help="print one JSON document")
+    p.set_defaults(func=cmd_evaluate)
+
+
+def _nominal(model, path):
+    return None if path is None else read_parameters(path, model)[0]
+
+
+def cmd_design(args: argparse.Namespace) -> int:
+    """Design a plan and write it."""
+    model = build_model(args.mechanism)
+    nominal = _nominal(model, args.nominal)
+    poses, legs, commands = design_plan(model, strategy=args.strategy, poses_per_leg=args.poses_per_leg,
+                                        criterion=args.criterion, seed=args.seed, nominal=nominal, margin=args.margin)
+    comment = (f"designed by pmcal design: strategy {args.strategy}, criterion {args.criterion}, "
+               f"{args.poses_per_leg} poses per leg, seed {args.seed}"
+               + (f", nominal {args.nominal}" if args.nominal else "")
+               + "\nq columns: joint commands of the nominal model; replace pose and q cells by the measured values")
+    write_plan(args.output, model, poses, legs, commands, comment=comment)
+    print(f"wrote {len(poses)} poses to {args.output}")
+    return 0
+
+
+def _noise(model, args) -> NoiseModel | None:
+    if args.sigma_pose is None and args.sigma_joint is None:
+        return None
+    for name, v in (("--sigma-pose", args.sigma_pose), ("--sigma-joint", args.sigma_joint)):
+        if v is not None and not (np.isfinite(v) and v > 0):
+            raise DataError(f"{name} must be a positive number (SI units), got {v}")
+    base = model.spec.noise
+    return NoiseModel(pose=base.pose if args.sigma_pose is None else args.sigma_pose,
+                      joint=base.joint if args.sigma_joint is None else args.sigma_joint)
+
+
+def cmd_identify(args: argparse.Namespace) -> int:
+    """Identify from a measurement file and write the calibrated parameter file."""
+    model = build_model(args.mechanism)
+    nominal = _nominal(model, args.nominal)
+    meas = read_measurements(args.measurements, model)
+    report = identify_measurements(model, meas, strategy=args.strategy, weighted=args.weighted, pooled=args.pooled,
+                                   nominal=nominal, noise=_noise(model, args), margin=args.margin)
+    doc = {"mechanism": model.name, **report.to_dict()}
+    write_parameters(args.output, model, report.parameters, covariance=report.covariance, std=report.std,
+                     extra={"report": doc})
+    for o in report.outliers:
+        print(f"pmcal identify: warning: {meas.source}, line {o['line']}: probable outlier for leg {o['leg']} "
+              f"(joint residual {o['residual']:.3g}, whitened above 4)", file=sys.stderr)
+    if args.json:
+        print(json.dumps(doc, indent=2))
+    else:
+        for leg in doc["legs"]:
+            state = "converged" if leg["converged"] else "NOT converged"
+            print(f"leg {leg['leg']}: {leg['poses']} poses, {state} in {leg['iterations']} iterations, "
+                  f"residual rms {leg['residual_rms']:.3g}, chi2/dof {leg['chi2_dof']:.3g}")
+            for p in leg["parameters"]:
+                print(f"  {p['name']:8s} nominal {p['nominal']:12.6g}  estimated {p['estimated']:12.8g}  std {p['std']:.2g}")
+        print(f"wrote {args.output}")
+    return 0 if report.success else 1
+
+
+def _plot(directory: str, model, grid, err) -> str | None:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        print("pmcal evaluate: notice: matplotlib is not installed; skipping --plots", file=sys.stderr)
+        return None
+    out = Path(directory)
+    out.mkdir(parents=True, exist_ok=True)
+    fig, ax = plt.subplots(figsize=(6, 5))
+    cols = [i for i, c in enumerate(model.spec.pose) if c.unit == "m"][:2]
+    sc = ax.scatter(grid[:, cols[0]], grid[:, cols[1]], c=err * 1e3, s=12, cmap="viridis")
+    fig.colorbar(sc, ax=ax, label="expected RMS positioning error (mm)")
+    ax.set_xlabel(f"{model.pose_names[cols[0]]} (m)")
+    ax.set_ylabel(f"{model.pose_names[cols[1]]} (m)")
+    ax.set_aspect("equal")
+    ax.set_title(f"{model.name}: expected error over the usable workspace")
+    target = out / "expected_error.png"
+    fd, tmp = tempfile.mkstemp(prefix=".expected_error.", suffix=".png", dir=out)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=120)
+        os.replace(tmp, target)
+    finally:
+        plt.close(fig)
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return str(target)
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    """Evaluate a calibrated parameter file."""
+    model = build_model(args.mechanism)
+    params, cov = read_parameters(args.params, model)
+    meas = read_measurements(args.measurements, model) if args.measurements else None
+    doc = evaluate_parameters(model, params, cov, measurements=meas, margin=args.margin, n=args.points)
+    doc["params"] = args.params
+    if args.plots:
+        if cov is None:
+            print(f"pmcal evaluate: notice: {args.params} has no covariance; no expected-error map", file=sys.stderr)
+        else:
+            grid, err = predicted_error_map(model, params, cov, margin=args.margin, n=args.points)
+            doc["plots"] = [p for p in [_plot(args.plots, model, grid, err)] if p]
+    if args.json:
+        print(json.dumps(doc, indent=2))
+        return 0
+    pred = doc["predicted"]
+    if pred is None:
+        print(f"{args.params}: no covariance, so no predicted positioning error")
+    else:
+        print(f"predicted positioning error over {pred['points']} workspace points: rms {pred['rms']:.3g} m, "
+              f"max {pred['max']:.3g} m")
+    held = doc["held_out"]
+    if held is not None:
+        print(f"held-out {held['source']} ({held['poses']} poses): joint residual rms {held['rms']:.3g} {held['unit']}, "
+              f"max {held['max']:.3g} {held['unit']} (nominal model rms {held['nominal_rms']:.3g})")
+        for leg in held["legs"]:
+            print(f"  leg {leg['leg']}: rms {leg['rms']:.3g}, max {leg['max']:.3g} {leg['unit']}")
+    for p in doc.get("plots", []):
+        print(f"wrote {p}")
+    return 0
