@@ -1,0 +1,66 @@
+"""``pmcal bench``: pmcal's benchmarks against baselines measured in the same run."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import textwrap
+
+import numpy as np
+
+
+def register(sub) -> None:
+    """Add ``bench``."""
+    p = sub.add_parser(
+        "bench",
+        help="time pmcal against baselines measured in the same run (ratio = times faster)",
+        description=(
+            "Run pmcal's benchmarks. Each row's ratio is how many times faster pmcal is than the "
+            "baseline timed in the same run (best of a few repeats); below 1 pmcal is slower."
+        ),
+    )
+    p.add_argument("--quick", action="store_true", help="smaller problems and fewer repeats (a few seconds)")
+    p.add_argument("--json", action="store_true", help="print one JSON document")
+    p.set_defaults(func=cmd_bench)
+
+
+def machine() -> dict:
+    """What the numbers were measured on."""
+    return {
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "cpu_count": os.cpu_count(),
+        "platform": platform.platform(),
+    }
+
+
+def format_table(results: list[dict], width: int = 120) -> str:
+    """The results as a plain-text table: name, baseline, ratio, detail (wrapped)."""
+    nw = max(len("name"), *(len(r["name"]) for r in results))
+    bw = max(len("baseline"), *(len(r["baseline"]) for r in results))
+    head = f"{'name':<{nw}}  {'baseline':<{bw}}  {'ratio':>9}  detail"
+    indent = " " * (nw + bw + 15)
+    lines = [head, "-" * len(head)]
+    for r in results:
+        detail = textwrap.wrap(r["detail"], max(40, width - len(indent))) or [""]
+        lines.append(f"{r['name']:<{nw}}  {r['baseline']:<{bw}}  {r['ratio']:>8.3g}x  {detail[0]}")
+        lines.extend(indent + d for d in detail[1:])
+    return "\n".join(lines)
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    """Run the benchmarks and print them."""
+    from ..bench import run_benchmarks
+
+    results = run_benchmarks(quick=args.quick, progress=not args.json and sys.stderr.isatty())
+    if args.json:
+        print(json.dumps({"results": results, "machine": machine()}, indent=2))
+        return 0
+    m = machine()
+    print(f"pmcal bench{' --quick' if args.quick else ''}: Python {m['python']}, numpy {m['numpy']}, "
+          f"{m['cpu_count']} CPU(s); ratio = baseline time / pmcal time (>1: pmcal faster)")
+    print(format_table(results))
+    return 0
