@@ -195,7 +195,9 @@ def plot_error_map(model: KinematicModel, result: CalibrationResult, path, n: in
             ax.plot(lo.poses[:, cx], lo.poses[:, cy], markers[i % len(markers)], mfc="w", mec="k", ms=6,
                     ls="none", label=f"poses of leg {lo.leg}")
     ax.legend(fontsize="x-small", loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=3, frameon=False)
-    fig.suptitle(f"{result.mechanism}, {_LABELS.get(result.strategy, result.strategy)}: local positioning error")
+    where = "" if planar else f" (grid poses projected on {xname}, {yname})"
+    fig.suptitle(f"{result.mechanism}, {_LABELS.get(result.strategy, result.strategy)}: "
+                 f"local positioning error{where}")
     return _save(fig, path)
 
 

@@ -126,3 +126,20 @@ def test_pmcal_import_does_not_import_matplotlib():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "False"
     assert np.isfinite(1.0)
+
+
+def test_demo_without_matplotlib(capsys, tmp_path, monkeypatch):
+    from pmcal.cli import _simulate
+
+    monkeypatch.setattr(_simulate, "_have_matplotlib", lambda: False)
+    assert main(["demo", "--out", str(tmp_path / "figs")]) == 0
+    out = capsys.readouterr().out
+    assert "matplotlib is not installed" in out and "traditional" in out
+    assert not (tmp_path / "figs").exists()
+
+
+def test_simulate_plots(capsys, tmp_path):
+    pytest.importorskip("matplotlib")
+    doc = _json(capsys, ["simulate", "planar-5r", "--strategy", "traditional", "--json", "--plots", str(tmp_path)])
+    assert len(doc["figures"]) == 2
+    assert all((tmp_path / p).stat().st_size > 1000 for p in doc["figures"])
