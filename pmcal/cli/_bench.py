@@ -37,17 +37,15 @@ def machine() -> dict:
     }
 
 
-def format_table(results: list[dict], width: int = 120) -> str:
-    """The results as a plain-text table: name, baseline, ratio, detail (wrapped)."""
+def format_table(results: list[dict], width: int = 100) -> str:
+    """The results as a plain-text table: name, baseline, ratio; the detail wrapped below each row."""
     nw = max(len("name"), *(len(r["name"]) for r in results))
     bw = max(len("baseline"), *(len(r["baseline"]) for r in results))
-    head = f"{'name':<{nw}}  {'baseline':<{bw}}  {'ratio':>9}  detail"
-    indent = " " * (nw + bw + 15)
-    lines = [head, "-" * len(head)]
+    head = f"{'name':<{nw}}  {'baseline':<{bw}}  {'ratio':>9}"
+    lines = [head + "  (detail below each row)", "-" * max(len(head), width)]
     for r in results:
-        detail = textwrap.wrap(r["detail"], max(40, width - len(indent))) or [""]
-        lines.append(f"{r['name']:<{nw}}  {r['baseline']:<{bw}}  {r['ratio']:>8.3g}x  {detail[0]}")
-        lines.extend(indent + d for d in detail[1:])
+        lines.append(f"{r['name']:<{nw}}  {r['baseline']:<{bw}}  {r['ratio']:>8.3g}x")
+        lines.extend(textwrap.wrap(r["detail"], width, initial_indent="    ", subsequent_indent="    "))
     return "\n".join(lines)
 
 
