@@ -80,7 +80,7 @@ def _atomic_write(path: str | os.PathLike, text: str, error: type[PmcalError]) -
 
 def _read_text(path: str | os.PathLike, error: type[PmcalError]) -> str:
     try:
-        with open(path, encoding="utf-8", newline="") as fh:
+        with open(path, encoding="utf-8-sig", newline="") as fh:  # tolerate a spreadsheet's BOM
             return fh.read()
     except UnicodeDecodeError as exc:
         raise error(f"{path}: not a UTF-8 text file ({exc.reason} at byte {exc.start})") from exc

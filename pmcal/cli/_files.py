@@ -130,6 +130,10 @@ def cmd_identify(args: argparse.Namespace) -> int:
     for o in report.outliers:
         print(f"pmcal identify: warning: {meas.source}, line {o['line']}: probable outlier for leg {o['leg']} "
               f"(joint residual {o['residual']:.3g}, whitened above 4)", file=sys.stderr)
+    for leg in doc["legs"]:
+        if not leg["converged"]:
+            print(f"pmcal identify: warning: leg {leg['leg']} did not converge ({leg['status']}); "
+                  f"{args.output} holds the last iterate; exit status 1", file=sys.stderr)
     if args.json:
         print(json.dumps(doc, indent=2))
     else:
