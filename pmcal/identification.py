@@ -308,6 +308,15 @@ def identify(
             f"measure at least {n} (two to three times as many is the rule of thumb)"
         )
     noise = noise or model.spec.noise
+    sp, sq = _noise_vectors(model, noise)
+    if np.any(sp < 0) or sq < 0:
+        raise DataError(f"noise standard deviations must be >= 0, got pose {noise.pose}, joint {noise.joint}")
+    noiseless = sq == 0 and not np.any(sp)
+    if weighted and sq == 0:
+        raise DataError(
+            "the weighted estimator needs a positive joint-reading noise (its weights are 1 / variance); "
+            f"got joint sigma {sq}: state the noise, or use ordinary least squares"
+        )
     prob = _Problem(model, legs, poses, joints, noise, weighted)
     names = tuple(f"{model.legs[k]}.{p}" for k in legs for p in model.parameter_names)
 
@@ -358,22 +367,29 @@ def identify(
     b, A, (e, C, S, Ast) = linear_system(x)
     N, L = e.shape
     report = identifiability(A, names, cond_limit=cond_limit)
-    W = prob.whitener(S)
-    Aw = np.einsum("nij,njk->nik", W, Ast).reshape(-1, x.size)
-    crb = np.linalg.inv(Aw.T @ Aw)
-    if weighted:
-        cov = crb
+    if noiseless:
+        # a stated noise of zero: the estimate is exact to first order, no covariance to speak of
+        cov = crb = np.zeros((x.size, x.size))
+        std = np.zeros(x.size)
+        corr = np.full((x.size, x.size), np.nan)
+        white = np.zeros_like(e)
     else:
-        Araw = Ast.reshape(-1, x.size)
-        H = np.linalg.inv(Araw.T @ Araw)
-        # sandwich: H A^T S A H with S block diagonal per pose
-        meat = np.einsum("nip,nij,njq->pq", Ast, S, Ast)
-        cov = H @ meat @ H
-    std = np.sqrt(np.diag(cov))
-    corr = cov / np.outer(std, std)
-    white = np.einsum("nij,nj->ni", W, e)
+        W = prob.whitener(S)
+        Aw = np.einsum("nij,njk->nik", W, Ast).reshape(-1, x.size)
+        crb = np.linalg.inv(Aw.T @ Aw)
+        if weighted:
+            cov = crb
+        else:
+            Araw = Ast.reshape(-1, x.size)
+            H = np.linalg.inv(Araw.T @ Araw)
+            # sandwich: H A^T S A H with S block diagonal per pose
+            meat = np.einsum("nip,nij,njq->pq", Ast, S, Ast)
+            cov = H @ meat @ H
+        std = np.sqrt(np.diag(cov))
+        corr = cov / np.outer(std, std)
+        white = np.einsum("nij,nj->ni", W, e)
     dof = max(N * L - x.size, 1)
-    chi2 = float((white**2).sum() / dof)
+    chi2 = float("nan") if noiseless else float((white**2).sum() / dof)
     outliers = np.flatnonzero(np.abs(white).max(axis=1) > 4.0)
     return IdentificationResult(
         legs=tuple(model.legs[k] for k in legs),

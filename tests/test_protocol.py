@@ -184,3 +184,12 @@ def test_fresh_real_parameters(model5r):
 def test_disturbed_parameters_are_seeded(model5r):
     a = disturbed_parameters(model5r, 1e-3, 5)
     assert a == disturbed_parameters(model5r, 1e-3, 5) and a != disturbed_parameters(model5r, 1e-3, 6)
+
+
+def test_stated_zero_noise(model5r):
+    src = VirtualMechanism(model5r, noise=NO_NOISE)
+    res = CalibrationProtocol(model5r, seed=0, noise=NO_NOISE).run(src)
+    assert np.abs(res.parameters.array - model5r.default_real.array).max() < 1e-10
+    assert np.all(res.legs[0].std == 0) and np.isnan(res.legs[0].identification.chi2_dof)
+    with pytest.raises(pmcal.DataError, match="weighted estimator needs a positive"):
+        CalibrationProtocol(model5r, seed=0, noise=NO_NOISE, weighted=True).run(src)
