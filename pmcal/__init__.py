@@ -25,8 +25,10 @@ from .exceptions import (
     UnreachablePoseError,
     WorkspaceError,
 )
+from .calibrate import CalibrationReport, design_plan, evaluate_parameters, identify_measurements
 from .design import DesignResult, exchange_design, exhaustive_design, naive_exchange_design, observability_indices
 from .evaluation import accuracy, error_sensitivity, positioning_errors, predicted_errors, prediction_matrix
+from .io import read_measurements, read_parameters, write_measurements, write_parameters, write_plan
 from .identification import IdentifiabilityReport, IdentificationResult, LegIdentifier, identifiability, identify
 from .measurements import Measurements, MeasurementSource
 from .model import KinematicModel, LegDerivatives, build_model
@@ -98,6 +100,16 @@ __all__ = [
     "monte_carlo",
     "MonteCarloResult",
     "StrategyStatistics",
+    # the real-robot file workflow
+    "read_measurements",
+    "write_measurements",
+    "write_plan",
+    "read_parameters",
+    "write_parameters",
+    "design_plan",
+    "identify_measurements",
+    "evaluate_parameters",
+    "CalibrationReport",
     # workspaces
     "Workspace",
     "DiscWorkspace",
