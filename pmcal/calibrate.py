@@ -9,7 +9,6 @@ and checks held-out measurements. SI units (m, rad) throughout.
 
 from __future__ import annotations
 
-import copy
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -40,18 +39,8 @@ CHECK_FRACTION = 0.5
 
 
 def _with_nominal(model: KinematicModel, nominal: ParameterSet | None) -> KinematicModel:
-    """The model with another nominal parameter set (a shallow copy; the original is untouched)."""
-    if nominal is None or nominal == model.nominal:
-        return model
-    if nominal.legs != model.legs or nominal.names != model.parameter_names:
-        raise DataError(
-            f"{model.name}: nominal parameters for legs {list(nominal.legs)} / {list(nominal.names)} do not match "
-            f"legs {list(model.legs)} / parameters {list(model.parameter_names)}"
-        )
-    other = copy.copy(model)
-    other.nominal = nominal
-    other._workspaces = {}
-    return other
+    """The model with another nominal parameter set (the original is untouched)."""
+    return model if nominal is None else model.with_nominal(nominal)
 
 
 def _where(meas: Measurements, row: int) -> str:

@@ -131,6 +131,26 @@ class KinematicModel:
             self._workspaces[margin] = self.spec.workspace(self, margin)
         return self._workspaces[margin]
 
+    def with_nominal(self, nominal: ParameterSet) -> KinematicModel:
+        """A model of the same mechanism whose nominal parameters are ``nominal``.
+
+        The symbolic compilation is shared; the usable workspace is recomputed for the new
+        nominal parameters. The original model is untouched. Used to make a calibrated model
+        the next nominal one.
+        """
+        if nominal.legs != self.legs or nominal.names != self.parameter_names:
+            raise DataError(
+                f"{self.name}: nominal parameters for legs {list(nominal.legs)} / {list(nominal.names)} do not match "
+                f"legs {list(self.legs)} / parameters {list(self.parameter_names)}"
+            )
+        if nominal == self.nominal:
+            return self
+        other = object.__new__(type(self))
+        other.__dict__.update(self.__dict__)
+        other.nominal = nominal
+        other._workspaces = {}
+        return other
+
     # -- helpers -------------------------------------------------------------------------------
     def _args(self, poses: np.ndarray, phi) -> tuple[list, list]:
         phi = np.asarray(phi, dtype=float)

@@ -276,3 +276,13 @@ def test_margin_zero_is_the_larger_workspace(model5r):
 def test_bad_margin_is_refused(model5r):
     with pytest.raises(pmcal.DataError, match="margin"):
         model5r.workspace(1.5)
+
+
+def test_with_nominal_makes_a_new_model(model5r):
+    other = model5r.with_nominal(model5r.default_real)
+    assert other is not model5r and other.nominal == model5r.default_real
+    assert model5r.nominal != model5r.default_real  # the original is untouched
+    assert other.workspace(0.3).radius != model5r.workspace(0.3).radius
+    bad = pmcal.ParameterSet(["a", "b"], model5r.parameter_names, model5r.nominal.array)
+    with pytest.raises(pmcal.DataError, match="do not match"):
+        model5r.with_nominal(bad)
