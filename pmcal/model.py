@@ -151,6 +151,11 @@ class KinematicModel:
         other._workspaces = {}
         return other
 
+    def __reduce__(self):
+        # Lambdified functions do not pickle: ship the spec (or just the name of a registered
+        # mechanism) and rebuild in the worker, keeping the nominal set and computed workspaces.
+        return (_restore_model, (self.spec, self.nominal, dict(self._workspaces)))
+
     # -- helpers -------------------------------------------------------------------------------
     def _args(self, poses: np.ndarray, phi) -> tuple[list, list]:
         phi = np.asarray(phi, dtype=float)
@@ -463,6 +468,25 @@ class KinematicModel:
 
 
 _MODELS: dict[int, tuple[MechanismSpec, KinematicModel]] = {}
+_RESTORED: dict[str, KinematicModel] = {}
+
+
+def _restore_model(spec: MechanismSpec, nominal: ParameterSet, workspaces: dict) -> KinematicModel:
+    """Unpickle a model: one rebuild per mechanism and process."""
+    try:
+        registered = get_mechanism(spec.name)
+    except Exception:
+        registered = None
+    if registered is not None and registered == spec:
+        base = build_model(spec.name)
+    else:
+        base = _RESTORED.get(spec.name)
+        if base is None or base.spec != spec:
+            base = _RESTORED[spec.name] = KinematicModel(spec)
+    model = base.with_nominal(nominal)
+    for margin, ws in workspaces.items():
+        model._workspaces.setdefault(margin, ws)
+    return model
 
 
 def build_model(mechanism: str | MechanismSpec) -> KinematicModel:

@@ -8,6 +8,7 @@ optionally, the workspace RMS positioning error after calibration.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -18,7 +19,8 @@ from .identification import identify
 from .measurements import COMMON
 from .model import KinematicModel
 from .parameters import ParameterSet
-from .protocol import STRATEGIES, CalibrationProtocol, _stream
+from .exceptions import DataError
+from .protocol import STRATEGIES, CalibrationProtocol, SerialExecutor, _stream
 from .simulation import VirtualMechanism, disturbed_parameters
 from .types import NoiseModel
 
@@ -104,11 +106,57 @@ class MonteCarloResult:
         return out
 
 
+def _trial(model: KinematicModel, designs: dict, t: int, cfg: dict, grid) -> dict:
+    """One Monte Carlo trial of every strategy; its randomness comes from (seed, t) alone."""
+    L, n = model.n_legs, model.n_params
+    seed, noise, weighted, pooled = cfg["seed"], cfg["noise"], cfg["weighted"], cfg["pooled"]
+    truth = disturbed_parameters(model, cfg["real_sigma"], _stream(seed, 5, t)) if cfg["real_sigma"] else cfg["real"]
+    sim = VirtualMechanism(model, truth, noise)
+    out = {}
+    for si, s in enumerate(cfg["strategies"]):
+        est, std, crb = np.empty((L, n)), np.empty((L, n)), np.empty((L, n))
+        ok = True
+        if s == "traditional":
+            poses = designs[s]["common"]
+            meas = sim.measure(poses, np.full(len(poses), COMMON), _stream(seed, 6, t, si))
+            res = identify(model, range(L), meas.poses, meas.joints, model.nominal.array,
+                           method=cfg["method"], weighted=weighted, noise=noise)
+            est[:], std[:] = res.x.reshape(L, n), res.std.reshape(L, n)
+            crb[:] = np.sqrt(np.diag(res.crb)).reshape(L, n)
+            ok = res.success
+        else:
+            parts = [sim.measure(designs[s][leg], np.full(len(designs[s][leg]), k), _stream(seed, 6, t, si, k))
+                     for k, leg in enumerate(model.legs)]
+            for k in range(L):
+                if pooled:
+                    P = np.vstack([p.poses for p in parts])
+                    Q = np.vstack([p.joints for p in parts])[:, [k]]
+                else:
+                    P, Q = parts[k].poses, parts[k].joints[:, [k]]
+                res = identify(model, [k], P, Q, model.nominal.array[[k]], method=cfg["method"],
+                               weighted=weighted, noise=noise)
+                est[k], std[k], crb[k] = res.x, res.std, np.sqrt(np.diag(res.crb))
+                ok &= res.success
+        rms = np.nan
+        if grid is not None:
+            calib = ParameterSet(model.legs, model.parameter_names, est)
+            e = positioning_errors(model, grid, calib, truth)["position"]
+            rms = float(np.sqrt(np.mean(e**2)))
+        out[s] = (est - truth.array, std, crb, ok, rms)
+    return out
+
+
+def _chunk(model: KinematicModel, designs: dict, trials: range, cfg: dict, grid) -> list[dict]:
+    """Several trials in one task (for executors)."""
+    return [_trial(model, designs, t, cfg, grid) for t in trials]
+
+
 def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
                 strategies: tuple[str, ...] = STRATEGIES, poses_per_leg: int = 18, noise: NoiseModel | None = None,
                 real: ParameterSet | None = None, real_sigma: float | None = None, weighted: bool = False,
                 pooled: bool = False, criterion: str = "O1", margin: float | None = None,
-                evaluate: bool = True, n_grid: int = 400, n_candidates: int = 2000,
+                method: str = "gauss-newton", evaluate: bool = True, n_grid: int = 400,
+                n_candidates: int = 2000, executor=None, chunk_size: int | None = None,
                 progress: bool = False) -> MonteCarloResult:
     """Run ``trials`` calibrations per strategy with fresh noise.
 
@@ -126,16 +174,22 @@ def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
         Fixed real parameters; default the plugin's embedded ones.
     real_sigma : float, optional
         If given, every trial draws fresh real parameters: nominal plus this disturbance.
-    weighted, pooled, criterion, margin, n_candidates
+    weighted, pooled, criterion, margin, method, n_candidates
         As in :class:`~pmcal.protocol.CalibrationProtocol` (``pooled`` applies to divide and
         conquer only).
     evaluate : bool
         Compute the workspace RMS after calibration on ``n_grid`` points each trial.
+    executor : concurrent.futures-style executor, optional
+        Runs chunks of trials (default: serially, in this process). The numbers do not
+        depend on it: trial ``t`` draws from the stream ``(seed, t)``.
+    chunk_size : int, optional
+        Trials per task; default about four tasks per worker.
     progress : bool
         Draw a progress bar on standard error.
     """
+    if int(trials) < 2:
+        raise DataError(f"a Monte Carlo study needs at least 2 trials, got {trials}")
     noise = noise or model.spec.noise
-    fixed_real = real or model.default_real or model.nominal
     L, n = model.n_legs, model.n_params
     designs = {}
     for s in strategies:
@@ -144,56 +198,30 @@ def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
                                     margin=margin, n_candidates=n_candidates, noise=noise, seed=seed)
         designs[s] = proto.design()
     grid = proto.workspace.grid(n_grid) if evaluate else None
-    stats = {s: {"err": np.empty((trials, L, n)), "std": np.empty((trials, L, n)), "crb": None,
-                 "rms": [], "conv": np.zeros(trials, bool)} for s in strategies}
-    bar = Progress(trials * len(strategies), "monte carlo", enabled=progress)
-    for t in range(trials):
-        truth = disturbed_parameters(model, real_sigma, _stream(seed, 5, t)) if real_sigma else fixed_real
-        sim = VirtualMechanism(model, truth, noise)
-        for si, s in enumerate(strategies):
-            est = np.empty((L, n))
-            std = np.empty((L, n))
-            crb = np.empty((L, n))
-            ok = True
-            if s == "traditional":
-                poses = designs[s]["common"]
-                meas = sim.measure(poses, np.full(len(poses), COMMON), _stream(seed, 6, t, si))
-                res = identify(model, range(L), meas.poses, meas.joints, model.nominal.array,
-                               weighted=weighted, noise=noise)
-                est[:] = res.x.reshape(L, n)
-                std[:] = res.std.reshape(L, n)
-                crb[:] = np.sqrt(np.diag(res.crb)).reshape(L, n)
-                ok = res.success
-            else:
-                parts = [sim.measure(designs[s][leg], np.full(len(designs[s][leg]), k), _stream(seed, 6, t, si, k))
-                         for k, leg in enumerate(model.legs)]
-                for k in range(L):
-                    if pooled:
-                        P = np.vstack([p.poses for p in parts])
-                        Q = np.vstack([p.joints for p in parts])[:, [k]]
-                    else:
-                        P, Q = parts[k].poses, parts[k].joints[:, [k]]
-                    res = identify(model, [k], P, Q, model.nominal.array[[k]], weighted=weighted, noise=noise)
-                    est[k], std[k], crb[k] = res.x, res.std, np.sqrt(np.diag(res.crb))
-                    ok &= res.success
-            st = stats[s]
-            st["err"][t] = est - truth.array
-            st["std"][t] = std
-            st["conv"][t] = ok
-            if st["crb"] is None:
-                st["crb"] = crb
-            if evaluate:
-                calib = ParameterSet(model.legs, model.parameter_names, est)
-                e = positioning_errors(model, grid, calib, truth)["position"]
-                st["rms"].append(float(np.sqrt(np.mean(e**2))))
-            bar.update()
+    cfg = {"seed": seed, "noise": noise, "weighted": weighted, "pooled": pooled, "method": method,
+           "real_sigma": real_sigma, "real": real or model.default_real or model.nominal,
+           "strategies": tuple(strategies)}
+    if executor is None:
+        executor, size = SerialExecutor(), 1
+    else:
+        size = chunk_size or max(1, int(np.ceil(trials / (4 * (os.cpu_count() or 1)))))
+    chunks = [range(a, min(a + size, trials)) for a in range(0, trials, size)]
+    bar = Progress(trials, "monte carlo", enabled=progress)
+    futures = [executor.submit(_chunk, model, designs, c, cfg, grid) for c in chunks]
+    rows: list[dict] = []
+    for c, fut in zip(chunks, futures):  # gathered in trial order whatever finishes first
+        rows.extend(fut.result())
+        bar.update(len(c))
     bar.close()
     out = {}
     for s in strategies:
-        st = stats[s]
+        err = np.stack([r[s][0] for r in rows])
+        std = np.stack([r[s][1] for r in rows])
+        conv = np.array([r[s][3] for r in rows])
+        rms = np.array([r[s][4] for r in rows]) if evaluate else np.empty(0)
         n_poses = sum(len(v) for v in designs[s].values())
-        out[s] = StrategyStatistics(s, st["err"], st["std"], st["crb"], np.asarray(st["rms"]), st["conv"], n_poses)
+        out[s] = StrategyStatistics(s, err, std, rows[0][s][2], rms, conv, n_poses)
     settings = {"poses_per_leg": poses_per_leg, "weighted": weighted, "pooled": pooled, "criterion": criterion,
-                "noise": {"pose": noise.pose, "joint": noise.joint}, "real_sigma": real_sigma,
+                "method": method, "noise": {"pose": noise.pose, "joint": noise.joint}, "real_sigma": real_sigma,
                 "grid_points": 0 if grid is None else int(len(grid))}
     return MonteCarloResult(model.name, trials, seed, out, model.parameter_names, model.legs, settings)

@@ -241,6 +241,17 @@ class CalibrationProtocol:
         self.seed = int(seed)
         self.executor = executor or SerialExecutor()
 
+    def __getstate__(self):
+        # the executor stays with the caller; workers get the settings and the model
+        state = dict(self.__dict__)
+        state["executor"] = None
+        state.pop("_graph", None)
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self.executor = SerialExecutor()
+
     # -- pieces --------------------------------------------------------------------------------
     @property
     def workspace(self):

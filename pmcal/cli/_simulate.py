@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import DataError
+from ..executors import EXECUTORS, make_executor
 from ..model import KinematicModel, build_model
 from ..parameters import ParameterSet
 from ..protocol import CRITERIA, STRATEGIES, CalibrationProtocol, CalibrationResult
@@ -61,6 +62,13 @@ def _common(p: argparse.ArgumentParser, *, strategy: bool) -> None:
     p.add_argument("--real-sigma", type=float, default=None, metavar="S",
                    help="draw fresh real parameters: nominal plus Gaussian disturbances of standard "
                         "deviation S (m for lengths, rad for angles); default: the plugin's embedded real ones")
+    p.add_argument("--executor", choices=EXECUTORS, default="serial",
+                   help="where tasks run: serial (default), a local process pool, or a Dask cluster; "
+                        "the same seed gives the same numbers on every executor")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="worker processes for --executor process|dask (default: the CPU count)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="join an existing Dask scheduler (tcp://host:port) instead of starting a local cluster")
     p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
     p.add_argument("--quiet", action="store_true", help="print only one line per strategy; no progress bar")
 
@@ -176,7 +184,7 @@ def _stated(model: KinematicModel, noise: NoiseModel) -> NoiseModel:
 def run_simulation(model: KinematicModel, strategies: list[str], *, poses_per_leg: int = 18, seed: int = 0,
                    noise: NoiseModel | None = None, real: ParameterSet | None = None, margin: float | None = None,
                    weighted: bool = False, pooled: bool = False, criterion: str = "O1",
-                   method: str = "gauss-newton") -> dict[str, CalibrationResult]:
+                   method: str = "gauss-newton", executor=None) -> dict[str, CalibrationResult]:
     """Calibrate a virtual mechanism with each strategy on the same truth and noise model.
 
     Parameters
@@ -192,6 +200,8 @@ def run_simulation(model: KinematicModel, strategies: list[str], *, poses_per_le
         The virtual mechanism's real parameters; default the plugin's embedded ones.
     pooled : bool
         Applied to divide and conquer only.
+    executor : concurrent.futures-style executor, optional
+        Runs the protocol's tasks (default serially).
 
     Returns
     -------
@@ -204,7 +214,8 @@ def run_simulation(model: KinematicModel, strategies: list[str], *, poses_per_le
     for s in strategies:
         proto = CalibrationProtocol(model, strategy=s, poses_per_leg=poses_per_leg, criterion=criterion,
                                     pooled=pooled and s == "divide-and-conquer", weighted=weighted,
-                                    method=method, margin=margin, noise=_stated(model, noise), seed=seed)
+                                    method=method, margin=margin, noise=_stated(model, noise), seed=seed,
+                                    executor=executor)
         out[s] = proto.run(source)
     return out
 
@@ -308,9 +319,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     noise = _noise(model, args.noise)
     real, real_info = _real(model, args.real_sigma, args.seed)
     strategies = list(STRATEGIES) if args.strategy == "both" else [args.strategy]
-    results = run_simulation(model, strategies, poses_per_leg=args.poses_per_leg, seed=args.seed, noise=noise,
-                             real=real, margin=args.margin, weighted=args.weighted, pooled=args.pooled,
-                             criterion=args.criterion, method=args.method)
+    with make_executor(args.executor, workers=args.workers, scheduler=args.scheduler) as executor:
+        results = run_simulation(model, strategies, poses_per_leg=args.poses_per_leg, seed=args.seed, noise=noise,
+                                 real=real, margin=args.margin, weighted=args.weighted, pooled=args.pooled,
+                                 criterion=args.criterion, method=args.method, executor=executor)
     figures: list[str] = []
     if args.plots is not None:
         if not _have_matplotlib():
@@ -384,10 +396,12 @@ def cmd_compare(args: argparse.Namespace) -> int:
         raise DataError("compare needs a positive --noise (m, rad): without noise there is no spread to compare")
     if args.real_sigma is not None and (not math.isfinite(args.real_sigma) or args.real_sigma < 0):
         raise DataError(f"--real-sigma must be a finite standard deviation >= 0, got {args.real_sigma}")
-    mc = monte_carlo(model, trials=args.trials, seed=args.seed, poses_per_leg=args.poses_per_leg, noise=noise,
-                     real_sigma=args.real_sigma, weighted=args.weighted, pooled=args.pooled,
-                     criterion=args.criterion, margin=args.margin, evaluate=not args.no_evaluate,
-                     progress=not (args.json or args.quiet))
+    with make_executor(args.executor, workers=args.workers, scheduler=args.scheduler) as executor:
+        mc = monte_carlo(model, trials=args.trials, seed=args.seed, poses_per_leg=args.poses_per_leg, noise=noise,
+                         real_sigma=args.real_sigma, weighted=args.weighted, pooled=args.pooled,
+                         criterion=args.criterion, margin=args.margin, evaluate=not args.no_evaluate,
+                         executor=None if args.executor == "serial" else executor,
+                         progress=not (args.json or args.quiet))
     if args.json:
         _dump(mc.to_dict())
         return 0
