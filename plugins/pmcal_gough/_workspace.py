@@ -1,0 +1,386 @@
+"""The Gough-Stewart platform's usable workspace: a pose box filtered by strokes and conditioning.
+
+The box is a product of intervals of the six pose coordinates ``(x, y, z, a, b, c)`` (m, m, m,
+rad, rad, rad). A pose of the box is *usable* when, for the parameters the workspace was built
+for (the nominal ones),
+
+* every leg reaches it in the working mode (always true for the closed-form UPS inverse),
+* every leg length ``rho0 + g q`` (m) lies within the leg's length limits ``[l_min, l_max]``,
+* the *homogenised* conditioning index is at least the margin, and
+* the assembly mode (sign of ``det df/dr``) is that of the neutral pose.
+
+Homogenised conditioning
+------------------------
+The framework's :meth:`pmcal.KinematicModel.conditioning` is the inverse condition number of
+``G = dq/dr``, whose first three columns are dimensionless (m/m) and last three are in m/rad.
+Its value then depends on the unit chosen for the angles and, for a 6-DOF platform, mostly
+measures the ratio of the platform size to one metre. Here the orientation columns are divided
+by a characteristic length ``L`` (m; by default the platform radius), i.e. the orientation is
+measured as the arc length ``L * angle`` (m) swept by a platform joint. The index
+``1 / cond(G diag(1, 1, 1, 1/L, 1/L, 1/L))`` is dimensionless, lies in ``[0, 1]``, and is the one
+compared with the margin. :meth:`GoughWorkspace.conditioning` returns it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from scipy.stats import qmc
+
+import pmcal
+from pmcal import WorkspaceError
+
+from ._rotation import rotation
+
+if TYPE_CHECKING:  # pragma: no cover
+    from pmcal import KinematicModel, ParameterSet
+
+__all__ = ["GoughWorkspace"]
+
+#: Seed of the scrambled Halton sequence of :meth:`GoughWorkspace.grid` (fixed: the grid never
+#: changes).
+GRID_SEED = 20250613
+
+#: Squarings of the normalised Gram matrix bounding its largest eigenvalue in
+#: :func:`_conditioned` (3: the bound uses the 8th power, tight to about 0.2 % here).
+_SQUARINGS = 3
+#: Relative widening of the eigenvalue bounds of :func:`_conditioned`, far above the rounding of
+#: the Cholesky test (about 1e-14 of the largest eigenvalue) for margins of at least
+#: :data:`_FAST_MIN_MARGIN`.
+_BOUND_RTOL = 1e-6
+#: Below this margin :func:`_conditioned` compares the SVD index directly: the squared singular
+#: values of the Gram matrix no longer resolve the threshold.
+_FAST_MIN_MARGIN = 1e-3
+
+#: Relative tolerance on the box bounds in :meth:`GoughWorkspace.contains` (bounds are inclusive).
+_BOX_RTOL = 1e-12
+
+
+def _inverse_condition(G: np.ndarray) -> np.ndarray:
+    """``s_min / s_max`` of a stack ``(N, 6, 6)`` of matrices (SVD), 0 where undefined."""
+    if G.shape[0] == 0:
+        return np.zeros(0)
+    s = np.linalg.svd(G, compute_uv=False)
+    with np.errstate(all="ignore"):
+        c = np.where(s[:, 0] > 0, s[:, -1] / s[:, 0], 0.0)
+    return np.where(np.isfinite(c), c, 0.0)
+
+
+def _positive_definite(S: np.ndarray, shift: np.ndarray) -> np.ndarray:
+    """Mask ``(N,)``: ``S - shift I`` is positive definite, by a vectorised Cholesky factorisation.
+
+    ``S`` is a stack ``(N, n, n)`` of symmetric matrices, ``shift`` ``(N,)``. NaN gives False.
+    """
+    n = S.shape[1]
+    L: list[list[np.ndarray]] = [[] for _ in range(n)]  # L[i][k], k <= i, arrays (N,)
+    ok = np.ones(S.shape[0], bool)
+    with np.errstate(all="ignore"):
+        for j in range(n):
+            d = S[:, j, j] - shift
+            for k in range(j):
+                d = d - L[j][k] * L[j][k]
+            ok &= d > 0
+            ljj = np.sqrt(np.where(d > 0, d, 1.0))
+            for i in range(j + 1, n):
+                e = S[:, i, j]
+                for k in range(j):
+                    e = e - L[i][k] * L[j][k]
+                L[i].append(e / ljj)
+            L[j].append(ljj)
+    return ok
+
+
+def _conditioned(G: np.ndarray, margin: float) -> np.ndarray:
+    """Mask ``(N,)`` of ``s_min / s_max >= margin`` and ``s_min > 0`` for a stack ``(N, 6, 6)``.
+
+    The same decision as comparing :func:`_inverse_condition` with ``margin``, at a fraction of
+    the cost of the SVD: with ``M = G^T G`` and ``t = tr M``, ``lambda_max(M)`` lies between the
+    Rayleigh quotient ``rho`` of ``v = (M / t)^8 1`` and ``t tr((M / t)^8)^(1/8)`` (both within
+    0.2 % here, widened by :data:`_BOUND_RTOL`). ``M - margin^2 upper I`` positive definite
+    proves the inequality; ``M - margin^2 rho I`` not positive definite disproves it; the few
+    poses in between, and every pose for margins below :data:`_FAST_MIN_MARGIN`, get the SVD.
+    """
+    if G.shape[0] == 0:
+        return np.zeros(0, bool)
+    if margin < _FAST_MIN_MARGIN:
+        c = _inverse_condition(G)
+        return (c >= margin) & (c > 0)
+    with np.errstate(all="ignore"):
+        M = np.matmul(G.transpose(0, 2, 1), G)
+        t = np.trace(M, axis1=1, axis2=2)
+        P = M / t[:, None, None]
+        for _ in range(_SQUARINGS):
+            P = np.matmul(P, P)
+        upper = t * np.trace(P, axis1=1, axis2=2) ** (1.0 / 2**_SQUARINGS) * (1 + _BOUND_RTOL)
+        v = P.sum(axis=2)
+        vv = np.einsum("ni,ni->n", v, v)
+        rho = np.einsum("ni,nij,nj->n", v, M, v) / vv * (1 - _BOUND_RTOL)
+        rho = np.where(np.isfinite(rho), rho, 0.0)
+    m2 = margin * margin
+    ok = _positive_definite(M, m2 * upper)
+    unsure = np.flatnonzero(~ok & _positive_definite(M, m2 * rho))
+    if unsure.size:
+        c = _inverse_condition(G[unsure])
+        ok[unsure] = (c >= margin) & (c > 0)
+    return ok
+
+
+class GoughWorkspace(pmcal.Workspace):
+    """A box of poses restricted to the usable ones (see the module docstring).
+
+    Parameters
+    ----------
+    model : pmcal.KinematicModel
+        The Gough-Stewart model.
+    params : pmcal.ParameterSet
+        The parameters the workspace is built for (the nominal ones).
+    lower, upper : sequence of float
+        Bounds of the box, one per pose coordinate ``(x, y, z, a, b, c)`` in (m, m, m, rad, rad,
+        rad); inclusive.
+    length_limits : sequence of (float, float)
+        Per leg, the minimum and maximum leg length ``rho0 + g q`` (m).
+    margin : float
+        Minimum homogenised conditioning index, in ``[0, 1)``.
+    characteristic_length : float
+        ``L`` (m) dividing the orientation columns of ``G`` (the platform radius by default in
+        the plugin).
+    reference : sequence of float
+        A pose whose assembly mode every usable pose shares (the neutral pose).
+    """
+
+    def __init__(
+        self,
+        model: KinematicModel,
+        params: ParameterSet,
+        lower: Sequence[float],
+        upper: Sequence[float],
+        length_limits: Sequence[tuple[float, float]],
+        margin: float,
+        characteristic_length: float,
+        reference: Sequence[float],
+    ):
+        # Only numbers and names are kept (no reference to the model): the workspace pickles
+        # cheaply, e.g. inside a model shipped to a dask worker.
+        self.name = model.name
+        self.pose_names = tuple(model.pose_names)
+        self.units = tuple(c.unit for c in model.spec.pose)
+        self.legs = tuple(model.legs)
+        self.lower = np.array(lower, dtype=float)
+        self.upper = np.array(upper, dtype=float)
+        self.length_limits = np.array(length_limits, dtype=float)
+        self.margin = float(margin)
+        self.characteristic_length = float(characteristic_length)
+        self.reference = np.array(reference, dtype=float)
+        m = model.n_pose
+        if self.lower.shape != (m,) or self.upper.shape != (m,) or np.any(self.upper <= self.lower):
+            raise WorkspaceError(
+                f"{model.name}: box bounds must be {m} increasing pairs, got {lower}, {upper}"
+            )
+        if self.length_limits.shape != (model.n_legs, 2):
+            raise WorkspaceError(
+                f"{model.name}: need (min, max) leg length limits (m) for {model.n_legs} legs"
+            )
+        names = model.parameter_names
+        self._gain = params.array[:, names.index("g")] if "g" in names else np.ones(model.n_legs)
+        self._A = params.array[:, [names.index(n) for n in ("Ax", "Ay", "Az")]]
+        self._B = params.array[:, [names.index(n) for n in ("Bx", "By", "Bz")]]
+        self._fraction: float | None = None
+        self._sign = 0.0  # no assembly-mode test while the reference's own sign is computed
+        self._sign = float(self._evaluate(self.reference[None, :])[2][0])
+        if not self.contains(self.reference[None, :])[0]:
+            raise WorkspaceError(
+                f"{model.name}: the reference pose {self.reference.tolist()} is not usable for "
+                f"margin {self.margin}; lower the margin"
+            )
+
+    # -- the predicate ---------------------------------------------------------------------------
+    def _kinematics(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Leg lengths ``(N, 6)`` (m) and homogenised ``G = dq/dr`` ``(N, 6, 6)`` (dimensionless).
+
+        A closed-form numpy kernel of the UPS leg (the framework's symbolic derivatives give the
+        same ``G``; the tests check it): with ``d = p + R B - A``, ``n = d / ||d||``,
+        ``dq/dp = n / g`` and ``dq/dtheta_i = w_i . ((R B) x n) / g``, where the angular velocity
+        per unit rate of ``theta = (a, b, c)`` is ``w_a = R e_x``, ``w_b = Rz(c) e_y``,
+        ``w_c = e_z`` for ``R = Rz(c) Ry(b) Rx(a)``.
+        """
+        n = poses.shape[0]
+        c = poses[:, 5]
+        R = rotation(poses[:, 3], poses[:, 4], c, module=np)  # (N, 3, 3)
+        A, B = self._A, self._B  # (6, 3) each
+        # components (N, 6) of R B (platform joints in base axes) and of d = p + R B - A
+        rb = [sum(R[:, i, j, None] * B[:, j] for j in range(3)) for i in range(3)]
+        d = [poses[:, i, None] + rb[i] - A[:, i] for i in range(3)]
+        lengths = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+        with np.errstate(all="ignore"):
+            inv = 1.0 / (lengths * self._gain)  # dq/dp = n / g = d / (g ||d||)
+        u = [di * inv for di in d]
+        mom = [  # (R B) x n
+            rb[1] * u[2] - rb[2] * u[1],
+            rb[2] * u[0] - rb[0] * u[2],
+            rb[0] * u[1] - rb[1] * u[0],
+        ]
+        scale = 1.0 / self.characteristic_length
+        G = np.empty((n, A.shape[0], 6))
+        G[:, :, 0], G[:, :, 1], G[:, :, 2] = u
+        # w_a = R e_x (first column of R), w_b = Rz(c) e_y = (-sin c, cos c, 0), w_c = e_z
+        G[:, :, 3] = sum(R[:, i, 0, None] * mom[i] for i in range(3)) * scale
+        G[:, :, 4] = (np.cos(c)[:, None] * mom[1] - np.sin(c)[:, None] * mom[0]) * scale
+        G[:, :, 5] = mom[2] * scale
+        return lengths, G
+
+    def _evaluate(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Leg lengths ``(N, 6)`` (m), homogenised conditioning ``(N,)``, assembly sign ``(N,)``.
+
+        The sign is that of ``det G`` (equal to that of ``det df/dr``, the framework's
+        assembly-mode label, since ``df/dr = 2 g ||d|| G`` row by row with ``g, ||d|| > 0``).
+        """
+        lengths, G = self._kinematics(poses)
+        G = np.nan_to_num(G, nan=0.0, posinf=0.0, neginf=0.0)
+        return lengths, _inverse_condition(G), np.sign(np.linalg.det(G))
+
+    def conditioning(self, poses) -> np.ndarray:
+        """Homogenised conditioning index (dimensionless, in ``[0, 1]``) at N poses."""
+        return self._evaluate(self._as_poses(poses))[1]
+
+    def leg_lengths(self, poses) -> np.ndarray:
+        """Leg lengths ``rho0 + g q`` (m) at N poses, shape ``(N, n_legs)``."""
+        return self._kinematics(self._as_poses(poses))[0]
+
+    def _as_poses(self, poses) -> np.ndarray:
+        p = np.asarray(poses, dtype=float)
+        if p.ndim == 1:
+            p = p[None, :]
+        if p.ndim != 2 or p.shape[1] != len(self.pose_names):
+            raise pmcal.DataError(
+                f"poses must have shape (N, {len(self.pose_names)}), got {np.shape(poses)}"
+            )
+        return p
+
+    def in_box(self, poses) -> np.ndarray:
+        """Mask ``(N,)`` of poses inside the box (inclusive, 1e-12 relative tolerance)."""
+        p = self._as_poses(poses)
+        tol = _BOX_RTOL * np.maximum(np.abs(self.lower), np.abs(self.upper))
+        return np.all((p >= self.lower - tol) & (p <= self.upper + tol), axis=1)
+
+    def contains(self, poses) -> np.ndarray:
+        """Mask ``(N,)`` of usable poses: in the box, strokes respected, conditioned, same mode."""
+        p = self._as_poses(poses)
+        out = self.in_box(p)
+        idx = np.flatnonzero(out)
+        if idx.size:
+            out[idx] = self._usable(p[idx])
+        return out
+
+    def _usable(self, p: np.ndarray) -> np.ndarray:
+        """Mask of the usable poses among poses of the box (strokes, conditioning, mode)."""
+        lengths, G = self._kinematics(p)
+        lo, hi = self.length_limits[:, 0], self.length_limits[:, 1]
+        with np.errstate(invalid="ignore"):
+            ok = np.all((lengths >= lo) & (lengths <= hi), axis=1) & np.isfinite(G).all(axis=(1, 2))
+        sub = np.flatnonzero(ok)  # conditioning and mode only where the strokes allow
+        if sub.size:
+            Gs = G[sub]
+            good = _conditioned(Gs, self.margin)
+            if self._sign != 0.0:
+                good &= np.sign(np.linalg.det(Gs)) == self._sign
+            ok[sub] = good
+        return ok
+
+    # -- sampling --------------------------------------------------------------------------------
+    def _uniform_box(self, u: np.ndarray) -> np.ndarray:
+        return self.lower + u * (self.upper - self.lower)
+
+    def usable_fraction(self, n: int = 100_000) -> float:
+        """Fraction of the box that is usable, estimated on ``n`` scrambled Halton points."""
+        halton = qmc.Halton(d=len(self.pose_names), scramble=True, seed=GRID_SEED)
+        return float(self.contains(self._uniform_box(halton.random(n))).mean())
+
+    def _acceptance(self) -> float:
+        if self._fraction is None:
+            self._fraction = max(self.usable_fraction(4096), 1e-3)
+        return self._fraction
+
+    def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """Exactly ``n`` poses drawn uniformly in the usable workspace, shape ``(n, 6)``.
+
+        Rejection sampling from the uniform distribution on the box, in vectorised batches; the
+        result depends only on the state of ``rng`` (seed it for reproducible draws).
+
+        Raises
+        ------
+        WorkspaceError
+            If too few candidates are accepted (the workspace is almost empty).
+        """
+        n = int(n)
+        m = len(self.pose_names)
+        if n <= 0:
+            return np.empty((0, m))
+        acc = self._acceptance()
+        chunks: list[np.ndarray] = []
+        have = 0
+        for _ in range(100):
+            batch = int(np.ceil(1.1 * (n - have) / acc)) + 16
+            cand = self._uniform_box(rng.uniform(0.0, 1.0, (batch, m)))
+            good = cand[self.contains(cand)]
+            chunks.append(good)
+            have += good.shape[0]
+            if have >= n:
+                return np.concatenate(chunks)[:n]
+        raise WorkspaceError(f"{self.name}: rejection sampling accepted {have} of {n} poses")
+
+    def grid(self, n: int) -> np.ndarray:
+        """``n`` deterministic evaluation poses: the first usable points of a scrambled Halton set.
+
+        The Halton sequence (scipy.stats.qmc, seed :data:`GRID_SEED`) covers the box evenly; its
+        points are taken in order and filtered by :meth:`contains`, so ``grid(n)`` is the first
+        ``n`` rows of ``grid(n + 1)``.
+        """
+        n = int(n)
+        m = len(self.pose_names)
+        if n <= 0:
+            return np.empty((0, m))
+        halton = qmc.Halton(d=m, scramble=True, seed=GRID_SEED)
+        acc = self._acceptance()
+        chunks: list[np.ndarray] = []
+        have = 0
+        for _ in range(100):
+            cand = self._uniform_box(halton.random(int(np.ceil(1.1 * (n - have) / acc)) + 16))
+            good = cand[self.contains(cand)]
+            chunks.append(good)
+            have += good.shape[0]
+            if have >= n:
+                return np.concatenate(chunks)[:n]
+        raise WorkspaceError(f"{self.name}: the grid found {have} of {n} usable poses")
+
+    def describe(self) -> dict[str, Any]:
+        """JSON-ready description: the box, the margin, the leg length limits (SI units).
+
+        Returns
+        -------
+        dict
+            ``type`` ("box"), ``bounds`` (``{coordinate: [lower, upper]}`` in m or rad),
+            ``units``, ``margin``, ``conditioning`` (how the index is homogenised),
+            ``characteristic_length`` (m), ``leg_length_limits`` (``{leg: [min, max]}`` in m),
+            ``reference`` (the pose fixing the assembly mode) and ``usable_fraction`` (of the box,
+            on 4096 Halton points).
+        """
+        names = self.pose_names
+        bounds = {n: [float(lo), float(hi)] for n, lo, hi in zip(names, self.lower, self.upper)}
+        limits = {
+            leg: [float(lo), float(hi)]
+            for leg, (lo, hi) in zip(self.legs, self.length_limits)
+        }
+        return {
+            "type": "box",
+            "bounds": bounds,
+            "units": dict(zip(self.pose_names, self.units)),
+            "margin": self.margin,
+            "conditioning": "inverse condition number of dq/dr, orientation columns divided by "
+            "characteristic_length",
+            "characteristic_length": self.characteristic_length,
+            "leg_length_limits": limits,
+            "reference": self.reference.tolist(),
+            "usable_fraction": round(self._acceptance(), 4),
+        }
