@@ -29,6 +29,7 @@ __all__ = [
     "IdentificationResult",
     "identifiability",
     "identify",
+    "identify_batch",
     "LegIdentifier",
     "METHODS",
 ]
@@ -477,3 +478,97 @@ class LegIdentifier:
 
 # re-exported for callers that catch it around identify()
 UnreachablePoseError = UnreachablePoseError
+
+
+def identify_batch(
+    model: KinematicModel,
+    leg: int | str,
+    poses,
+    joints,
+    initial,
+    *,
+    weighted: bool = False,
+    noise: NoiseModel | None = None,
+    max_iter: int = 50,
+    xtol: float = 1e-12,
+    cond_limit: float = 1e8,
+) -> dict[str, np.ndarray]:
+    """Identify one leg in many independent experiments at once (vectorized Gauss-Newton).
+
+    The same estimator as :func:`identify` for one leg, run on ``T`` data sets together: the
+    leg's Jacobians for every trial are evaluated in one call and the Gauss-Newton steps are
+    solved by a batched QR factorisation. Used by Monte Carlo studies.
+
+    Parameters
+    ----------
+    model : KinematicModel
+    leg : int or str
+    poses : array_like, shape (T, N, m)
+        Measured poses of each trial.
+    joints : array_like, shape (T, N)
+        The leg's measured joint readings.
+    initial : array_like, shape (n_params,)
+    weighted, noise, max_iter, xtol, cond_limit
+        As in :func:`identify`.
+
+    Returns
+    -------
+    dict
+        ``x`` (T, n), ``std`` (T, n), ``crb`` (T, n, n), ``cov`` (T, n, n),
+        ``iterations`` (T,), ``success`` (T,).
+
+    Raises
+    ------
+    IdentifiabilityError
+        When the first trial's identification matrix is rank deficient or ill conditioned.
+    """
+    k = model.leg_index(leg)
+    poses = np.asarray(poses, float)
+    T, N, m = poses.shape
+    joints = np.asarray(joints, float).reshape(T, N)
+    n = model.n_params
+    if N < n:
+        raise DataError(f"leg {model.legs[k]}: {N} poses cannot identify {n} parameters")
+    noise = noise or model.spec.noise
+    sp, sq = _noise_vectors(model, noise)
+    if weighted and sq == 0:
+        raise DataError("the weighted estimator needs a positive joint-reading noise (its weights are 1 / variance)")
+    flat = poses.reshape(T * N, m)
+    x = np.tile(np.asarray(initial, float).reshape(n), (T, 1))
+    active = np.ones(T, bool)
+    iterations = np.zeros(T, int)
+
+    def system(x):
+        q, C, G = model.leg_jacobians(k, flat, np.repeat(x, N, axis=0))
+        e = joints - q.reshape(T, N)
+        C = C.reshape(T, N, n)
+        S = sq**2 + np.einsum("tnm,m->tn", G.reshape(T, N, m) ** 2, sp**2)
+        return e, C, S
+
+    e, C, S = system(x)
+    report = identifiability(C[0], [f"{model.legs[k]}.{p}" for p in model.parameter_names], cond_limit=cond_limit)
+    if not report.identifiable:
+        raise IdentifiabilityError(f"{model.name}, leg {model.legs[k]}: {report}", report=report)
+    for it in range(1, max_iter + 1):
+        w = 1.0 / np.sqrt(S) if weighted else np.ones_like(S)
+        Q, R = np.linalg.qr(C * w[..., None])
+        step = np.linalg.solve(R, np.einsum("tnp,tn->tp", Q, e * w)[..., None])[..., 0]
+        step[~active] = 0.0
+        x = x + step
+        iterations[active] = it
+        active &= ~(np.linalg.norm(step, axis=1) <= xtol * (1.0 + np.linalg.norm(x, axis=1)))
+        if not active.any():
+            break
+        e, C, S = system(x)
+    e, C, S = system(x)
+    if sq == 0 and not np.any(sp):
+        zeros = np.zeros((T, n, n))
+        return {"x": x, "std": np.zeros((T, n)), "crb": zeros, "cov": zeros, "iterations": iterations, "success": ~active}
+    crb = np.linalg.inv(np.einsum("tnp,tn,tnq->tpq", C, 1.0 / S, C))
+    if weighted:
+        cov = crb
+    else:
+        H = np.linalg.inv(np.einsum("tnp,tnq->tpq", C, C))
+        cov = H @ np.einsum("tnp,tn,tnq->tpq", C, S, C) @ H
+    std = np.sqrt(np.einsum("tpp->tp", cov))
+    return {"x": x, "std": std, "crb": crb, "cov": cov, "iterations": iterations, "success": ~active}

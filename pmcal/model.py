@@ -110,6 +110,12 @@ class KinematicModel:
             self.legs, self.parameter_names, {d.name: d.nominal for d in spec.legs}
         )
         self._workspaces: dict = {}
+        # column scales of dq/dr for the conditioning index (angles as arc lengths)
+        self._cond_scale = np.ones(self.n_pose)
+        if spec.characteristic_length:
+            for i, c in enumerate(spec.pose):
+                if c.unit == "rad":
+                    self._cond_scale[i] = 1.0 / float(spec.characteristic_length)
         self.default_real = None
         if all(d.real is not None for d in spec.legs):
             self.default_real = ParameterSet.from_mapping(
@@ -388,6 +394,7 @@ class KinematicModel:
     def conditioning(self, poses, params: ParameterSet, q=None) -> np.ndarray:
         """Inverse condition number of the stacked ``G`` at N poses (0 at a singularity, <= 1).
 
+        Angle columns are homogenised by the spec's ``characteristic_length`` when it has one.
         Unreachable poses get 0.
         """
         poses = _as_poses(poses, self.n_pose)
@@ -399,7 +406,7 @@ class KinematicModel:
         if ok.any():
             with np.errstate(all="ignore"):
                 G = np.nan_to_num(self.pose_jacobian(poses[ok], params, q[ok]), nan=0.0, posinf=0.0, neginf=0.0)
-                c = _inverse_condition(G)
+                c = _inverse_condition(G * self._cond_scale)
             out[ok] = np.where(np.isfinite(c), c, 0.0)
         return out
 
@@ -431,7 +438,7 @@ class KinematicModel:
         phis = [self._leg_phi(params, k) for k in range(self.n_legs)]
         _, Fq, Fr = self._stacked(poses, q, phis)
         t1 = np.abs(Fq) / np.sqrt(Fq**2 + (Fr**2).sum(axis=2))
-        t2 = _inverse_condition(Fr)
+        t2 = _inverse_condition(Fr * self._cond_scale)
         sign = np.sign(np.linalg.det(Fr)) if self.n_legs == self.n_pose else np.ones(poses.shape[0])
         return {"type1": t1, "type2": t2, "type2_sign": sign, "conditioning": self.conditioning(poses, params, q)}
 
@@ -457,7 +464,7 @@ class KinematicModel:
         _, Fq, Fr = self._stacked(poses[idx], q[idx], phis)
         with np.errstate(all="ignore"):
             G = np.nan_to_num(-Fr / Fq[:, :, None], nan=0.0, posinf=0.0, neginf=0.0)
-        cond = _inverse_condition(G)
+        cond = _inverse_condition(G * self._cond_scale)
         ok = (cond >= margin) & (cond > 0)
         if sign is None and reference is not None:
             sign = self.assembly_sign(reference, params)

@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._progress import Progress
-from .evaluation import positioning_errors
-from .identification import identify
+from .evaluation import position_columns, positioning_errors
+from .identification import identify, identify_batch
 from .measurements import COMMON
 from .model import KinematicModel
 from .parameters import ParameterSet
@@ -113,7 +113,8 @@ def _trial(model: KinematicModel, designs: dict, t: int, cfg: dict, grid) -> dic
     truth = disturbed_parameters(model, cfg["real_sigma"], _stream(seed, 5, t)) if cfg["real_sigma"] else cfg["real"]
     sim = VirtualMechanism(model, truth, noise)
     out = {}
-    for si, s in enumerate(cfg["strategies"]):
+    for s in cfg["strategies"]:
+        si = STRATEGIES.index(s)  # the noise stream depends on the strategy, not on its position
         est, std, crb = np.empty((L, n)), np.empty((L, n)), np.empty((L, n))
         ok = True
         if s == "traditional":
@@ -147,8 +148,72 @@ def _trial(model: KinematicModel, designs: dict, t: int, cfg: dict, grid) -> dic
 
 
 def _chunk(model: KinematicModel, designs: dict, trials: range, cfg: dict, grid) -> list[dict]:
-    """Several trials in one task (for executors)."""
-    return [_trial(model, designs, t, cfg, grid) for t in trials]
+    """Several trials in one task, vectorized across trials where the mathematics allows.
+
+    Every trial's measurements are drawn exactly as in :func:`_trial` (same streams); the
+    per-leg Gauss-Newton runs of all trials are solved together by
+    :func:`~pmcal.identification.identify_batch`. The traditional method's ordinary least
+    squares is block diagonal across legs (paper-notes 4), so its stacked solution is the
+    per-leg solution on the common poses; its Cramér-Rao bound, which couples the legs through
+    the shared pose noise, and the weighted traditional estimator are computed stacked.
+    """
+    trials = list(trials)
+    if len(trials) == 1:
+        return [_trial(model, designs, trials[0], cfg, grid)]
+    L, n = model.n_legs, model.n_params
+    seed, noise, weighted, pooled = cfg["seed"], cfg["noise"], cfg["weighted"], cfg["pooled"]
+    truths = [disturbed_parameters(model, cfg["real_sigma"], _stream(seed, 5, t)) if cfg["real_sigma"] else cfg["real"]
+              for t in trials]
+    T = len(trials)
+    rows: list[dict] = [{} for _ in trials]
+    for s in cfg["strategies"]:
+        si = STRATEGIES.index(s)  # the noise stream depends on the strategy, not on its position
+        if s == "traditional" and weighted:
+            for i, t in enumerate(trials):
+                rows[i][s] = _trial(model, designs, t, {**cfg, "strategies": (s,)}, grid)[s]
+            continue
+        est, std = np.empty((T, L, n)), np.empty((T, L, n))
+        ok = np.ones(T, bool)
+        crb = np.empty((L, n))
+        if s == "traditional":
+            poses = designs[s]["common"]
+            meas = [VirtualMechanism(model, tr, noise).measure(poses, np.full(len(poses), COMMON), _stream(seed, 6, t, si))
+                    for tr, t in zip(truths, trials)]
+            P = np.stack([m_.poses for m_ in meas])
+            for k in range(L):
+                res = identify_batch(model, k, P, np.stack([m_.joints[:, k] for m_ in meas]), model.nominal.array[k],
+                                     noise=noise)
+                est[:, k], std[:, k], ok = res["x"], res["std"], ok & res["success"]
+            first = identify(model, range(L), meas[0].poses, meas[0].joints, est[0], noise=noise, max_iter=1)
+            crb[:] = np.sqrt(np.diag(first.crb)).reshape(L, n)
+        else:
+            parts = [[VirtualMechanism(model, tr, noise).measure(designs[s][leg], np.full(len(designs[s][leg]), k),
+                                                                 _stream(seed, 6, t, si, k))
+                      for k, leg in enumerate(model.legs)] for tr, t in zip(truths, trials)]
+            for k in range(L):
+                if pooled:
+                    P = np.stack([np.vstack([p.poses for p in tp]) for tp in parts])
+                    Q = np.stack([np.vstack([p.joints for p in tp])[:, k] for tp in parts])
+                else:
+                    P = np.stack([tp[k].poses for tp in parts])
+                    Q = np.stack([tp[k].joints[:, k] for tp in parts])
+                res = identify_batch(model, k, P, Q, model.nominal.array[k], weighted=weighted, noise=noise)
+                est[:, k], std[:, k], ok = res["x"], res["std"], ok & res["success"]
+                crb[k] = np.sqrt(np.diag(res["crb"][0]))
+        rms = np.full(T, np.nan)
+        if grid is not None:
+            G = len(grid)
+            targets = np.tile(grid, (T, 1))
+            q = np.column_stack([model.inverse_leg(k, targets, np.repeat(est[:, k], G, axis=0)) for k in range(L)])
+            if cfg["real_sigma"]:
+                reached = np.vstack([model.forward(q[i * G : (i + 1) * G], truths[i], seed=grid) for i in range(T)])
+            else:
+                reached = model.forward(q, truths[0], seed=targets)
+            d = np.linalg.norm((reached - targets)[:, position_columns(model)], axis=1).reshape(T, G)
+            rms = np.sqrt(np.mean(d**2, axis=1))
+        for i in range(T):
+            rows[i][s] = (est[i] - truths[i].array, std[i], crb, bool(ok[i]), float(rms[i]))
+    return rows
 
 
 def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
@@ -202,7 +267,7 @@ def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
            "real_sigma": real_sigma, "real": real or model.default_real or model.nominal,
            "strategies": tuple(strategies)}
     if executor is None:
-        executor, size = SerialExecutor(), 1
+        executor, size = SerialExecutor(), chunk_size or 100
     else:
         size = chunk_size or max(1, int(np.ceil(trials / (4 * (os.cpu_count() or 1)))))
     chunks = [range(a, min(a + size, trials)) for a in range(0, trials, size)]

@@ -233,6 +233,10 @@ class MechanismSpec:
     idle_freedoms : int
         Freedoms that do not move the end effector (e.g. a point platform's spin), subtracted
         from the Grübler-Kutzbach count.
+    characteristic_length : float, optional
+        Length (m) that homogenises the conditioning index of a pose mixing positions (m) and
+        angles (rad): the angle columns of ``dq/dr`` are divided by it, as if the angles were
+        arc lengths at this radius. Without it the units are mixed as they are.
     extras : Mapping[str, Any]
         Anything else a plugin wants ``pmcal info`` to show.
     """
@@ -251,6 +255,7 @@ class MechanismSpec:
     noise: NoiseModel = field(default_factory=NoiseModel)
     spatial: bool = False
     idle_freedoms: int = 0
+    characteristic_length: float | None = None
     extras: Mapping[str, Any] = field(default_factory=dict)
 
     @property

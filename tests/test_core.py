@@ -140,7 +140,7 @@ def test_unknown_working_mode_is_rejected():
 
 
 # -- compliance kit on our own plugins -------------------------------------------------------------
-@parametrize_with_checks(["planar-5r"])
+@parametrize_with_checks(["planar-5r", "gough"])
 def test_compliance(mechanism, check):
     check(mechanism)
 

@@ -297,6 +297,7 @@ def make_spec(gain: bool = False) -> MechanismSpec:
         noise=NOISE,
         spatial=True,
         idle_freedoms=0,
+        characteristic_length=R_PLATFORM,
         extras={
             "orientation": (
                 "R = Rz(c) Ry(b) Rx(a): roll a, pitch b, yaw c (rad) about the fixed base axes; "
