@@ -11,11 +11,8 @@ import sys
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-ROOT = HERE.parent
-# The example plugin of the plugin guide, and the bundled reference plugins (the Gough
-# platform is imported from the source tree when it is not installed).
+# The example plugin of the plugin guide, imported by hand in the gallery (not installed).
 sys.path.insert(0, str(HERE / "plugin_example"))
-sys.path.append(str(ROOT / "plugins"))
 
 import pmcal  # noqa: E402
 
@@ -52,8 +49,9 @@ nitpicky = False
 suppress_warnings = ["config.cache"]
 
 # -- the gallery -----------------------------------------------------------------------------
-HEAVY = ("plot_compare_strategies", "plot_gough")
-filename_pattern = r"/plot_(?!compare_strategies|gough)" if QUICK else r"/plot_"
+# Quick mode skips the heaviest examples: the Monte Carlo study and the 6-leg Gough platform.
+HEAVY = ("compare_strategies", "gough")
+filename_pattern = rf"/plot_(?!{'|'.join(HEAVY)})" if QUICK else r"/plot_"
 sphinx_gallery_conf = {
     "examples_dirs": ["examples"],
     "gallery_dirs": ["auto_examples"],

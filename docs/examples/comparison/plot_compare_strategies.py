@@ -46,7 +46,7 @@ fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
 allv = np.concatenate([st.rms_after for st in runs.values()]) * 1e6
 bins = np.linspace(allv.min(), np.percentile(allv, 99.5), 35)
 for name, st in runs.items():
-    ax.hist(st.rms_after * 1e6, bins=bins, alpha=0.5,
+    ax.hist(st.rms_after * 1e6, bins=bins, histtype="step", lw=2,
             label=f"{name} (median {np.median(st.rms_after) * 1e6:.1f} µm)")
 ax.set_xlabel("workspace RMS position error after calibration [µm]")
 ax.set_ylabel("trials")
@@ -63,7 +63,9 @@ ax.legend(fontsize="small")
 # -------------------------------------------------------------------
 # For each parameter: the Monte Carlo spread of the error, relative to the standard error each
 # trial reported and to the Cramér-Rao bound. Ratios near 1 mean the reported uncertainties can
-# be trusted; the spread of ordinary least squares lies a little above the bound.
+# be trusted; the spread of ordinary least squares lies a little above the bound. With a few
+# hundred trials each ratio is itself uncertain by about 5 % (``1 / sqrt(2 * trials)``), so
+# single bars below 1 are sampling noise.
 
 names = [f"{leg}.{p}" for leg in model.legs for p in model.parameter_names]
 fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.2), layout="constrained")

@@ -85,23 +85,24 @@ for name, (obs, rms) in rows.items():
 #
 # Where the designs put their poses
 # ---------------------------------
+# Leg 1's base joint is at A1 = (-0.5, 0) m, below the workspace. The optimised designs put
+# their poses on the border of the workspace, in a few clusters, where the rows of the
+# identification matrix differ most; a random design spreads them over the disc.
 
 t = np.linspace(0, 2 * np.pi, 361)
 c, r = ws.describe()["center"], ws.describe()["radius"]
-fig, axes = plt.subplots(1, 3, figsize=(12, 4.2), layout="constrained", sharey=True)
+fig, axes = plt.subplots(1, 3, figsize=(12, 4.4), layout="constrained")
 designs = {"O1": d_opt.indices, "I-optimal": i_opt.indices,
            "random": rng.choice(len(pool), 18, replace=False)}
 for ax, (name, idx) in zip(axes, designs.items()):
     ax.plot(pool[:, 0], pool[:, 1], ".", color="0.85", ms=2, label="candidates")
     ax.plot(pool[idx, 0], pool[idx, 1], "o", mfc="C1", mec="k", label="designed poses")
     ax.plot(c[0] + r * np.cos(t), c[1] + r * np.sin(t), "k-", lw=1)
-    ax.plot(*model.nominal.array[leg, 2:4], "ks")
-    ax.annotate("A1", model.nominal.array[leg, 2:4], xytext=(5, 5), textcoords="offset points")
     ax.set_title(f"{name} design, leg 1")
     ax.set_xlabel("x [m]")
     ax.set_aspect("equal")
 axes[0].set_ylabel("y [m]")
-axes[0].legend(fontsize="small", loc="lower right")
+fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncol=2, fontsize="small")
 
 # %%
 # Indices side by side

@@ -80,7 +80,7 @@ print(f"held-out joint residuals: RMS {held['rms']:.2e} {held['unit']} calibrate
 # -----------------------------------------------
 
 grid, predicted = pmcal.calibrate.predicted_error_map(model, params, cov, n=2000)
-fig, ax = plt.subplots(figsize=(6.5, 5.5), layout="constrained")
+fig, ax = plt.subplots(figsize=(6.5, 6), layout="constrained")
 art = ax.tricontourf(grid[:, 0], grid[:, 1], predicted * 1e6, levels=20, cmap="magma")
 fig.colorbar(art, ax=ax, label="predicted RMS position error [µm]")
 for k, marker in enumerate("o^"):
@@ -91,7 +91,7 @@ ax.set_aspect("equal")
 ax.set_xlabel("x [m]")
 ax.set_ylabel("y [m]")
 ax.set_title("predicted error of the calibrated 5R")
-ax.legend(fontsize="small", loc="lower right")
+fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncol=3, fontsize="small")
 
 # %%
 # Held-out residuals: the calibrated model explains the new measurements down to the noise.

@@ -17,12 +17,7 @@ import numpy as np
 
 import pmcal
 
-try:
-    import pmcal_gough
-except ImportError:  # pragma: no cover - the plugin ships in the repository's plugins/ folder
-    raise SystemExit("this example needs the Gough plugin: pip install the pmcal_gough package")
-
-model = pmcal.build_model(pmcal_gough.SPEC)
+model = pmcal.build_model("gough")   # registered by the bundled plugin pmcal_gough
 spec = model.spec
 print(f"{model.name}: {model.n_legs} legs, {model.n_params} parameters per leg "
       f"({', '.join(spec.leg.parameter_names)}), pose {spec.pose_names}")
@@ -85,14 +80,16 @@ grid = model.workspace().grid(600)
 e_before = pmcal.positioning_errors(model, grid, model.nominal, real)
 e_after = pmcal.positioning_errors(model, grid, res.parameters, real)
 fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4), layout="constrained")
-ax1.hist(e_before["position"] * 1e6, bins=30, alpha=0.6, label="before")
-ax1.hist(e_after["position"] * 1e6, bins=30, alpha=0.6, label="after")
+pbins = np.logspace(np.log10(e_after["position"].min() * 1e6) - 0.1, np.log10(e_before["position"].max() * 1e6) + 0.1, 50)
+obins = np.logspace(np.log10(e_after["orientation"].min() * 1e3) - 0.1, np.log10(e_before["orientation"].max() * 1e3) + 0.1, 50)
+ax1.hist(e_before["position"] * 1e6, bins=pbins, alpha=0.6, label="before")
+ax1.hist(e_after["position"] * 1e6, bins=pbins, alpha=0.6, label="after")
 ax1.set_xscale("log")
 ax1.set_xlabel("position error [µm]")
 ax1.set_ylabel("target poses")
 ax1.legend()
-ax2.hist(e_before["orientation"] * 1e3, bins=30, alpha=0.6, label="before")
-ax2.hist(e_after["orientation"] * 1e3, bins=30, alpha=0.6, label="after")
+ax2.hist(e_before["orientation"] * 1e3, bins=obins, alpha=0.6, label="before")
+ax2.hist(e_after["orientation"] * 1e3, bins=obins, alpha=0.6, label="after")
 ax2.set_xscale("log")
 ax2.set_xlabel("orientation error [mrad]")
 ax2.legend()

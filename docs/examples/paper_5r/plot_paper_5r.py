@@ -72,8 +72,14 @@ for k, ax in enumerate(axes):
     ax.set_title(f"leg {model.legs[k]}")
     ax.grid(True, axis="y", alpha=0.3)
 axes[1].set_xticks(x, names)
-axes[0].legend(fontsize="small", ncol=3)
+fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncol=3, fontsize="small")
 fig.suptitle("planar 5R: parameter errors before and after calibration (SI units)")
+
+# %%
+# Calibration brings most errors down by one or two decades. It is one noisy run: a parameter
+# whose nominal error was already near the noise level (leg 2's ``gamma`` here) can come out no
+# better, and the two strategies do not rank the same way on every parameter. The Monte Carlo
+# example :doc:`/auto_examples/comparison/plot_compare_strategies` looks at the spread.
 
 # %%
 # Figure 4: local positioning error over the workspace
