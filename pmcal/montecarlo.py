@@ -8,7 +8,6 @@ optionally, the workspace RMS positioning error after calibration.
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -248,7 +247,7 @@ def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
         Runs chunks of trials (default: serially, in this process). The numbers do not
         depend on it: trial ``t`` draws from the stream ``(seed, t)``.
     chunk_size : int, optional
-        Trials per task; default about four tasks per worker.
+        Trials per task (default 25), vectorized together; the same on every executor.
     progress : bool
         Draw a progress bar on standard error.
     """
@@ -266,10 +265,9 @@ def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
     cfg = {"seed": seed, "noise": noise, "weighted": weighted, "pooled": pooled, "method": method,
            "real_sigma": real_sigma, "real": real or model.default_real or model.nominal,
            "strategies": tuple(strategies)}
-    if executor is None:
-        executor, size = SerialExecutor(), chunk_size or 100
-    else:
-        size = chunk_size or max(1, int(np.ceil(trials / (4 * (os.cpu_count() or 1)))))
+    # the chunks do not depend on the executor, so every executor computes the same arrays
+    executor = executor or SerialExecutor()
+    size = int(chunk_size or 25)
     chunks = [range(a, min(a + size, trials)) for a in range(0, trials, size)]
     bar = Progress(trials, "monte carlo", enabled=progress)
     futures = [executor.submit(_chunk, model, designs, c, cfg, grid) for c in chunks]

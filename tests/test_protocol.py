@@ -193,3 +193,15 @@ def test_stated_zero_noise(model5r):
     assert np.all(res.legs[0].std == 0) and np.isnan(res.legs[0].identification.chi2_dof)
     with pytest.raises(pmcal.DataError, match="weighted estimator needs a positive"):
         CalibrationProtocol(model5r, seed=0, noise=NO_NOISE, weighted=True).run(src)
+
+
+@pytest.mark.parametrize("options", [{}, {"weighted": True}, {"pooled": True}, {"real_sigma": 1e-3}])
+def test_vectorized_monte_carlo_equals_trial_by_trial(model5r, options):
+    one = monte_carlo(model5r, trials=12, seed=9, n_grid=150, chunk_size=1, **options)
+    many = monte_carlo(model5r, trials=12, seed=9, n_grid=150, chunk_size=12, **options)
+    for s in one.statistics:
+        a, b = one.statistics[s], many.statistics[s]
+        assert np.abs(a.errors - b.errors).max() < 1e-12
+        assert np.allclose(a.reported_std, b.reported_std, rtol=1e-9, atol=0)
+        assert np.allclose(a.crb_std, b.crb_std, rtol=1e-9, atol=0)
+        assert np.allclose(a.rms_after, b.rms_after, rtol=1e-9, atol=1e-15)
