@@ -91,7 +91,7 @@ for name, (obs, rms) in rows.items():
 
 t = np.linspace(0, 2 * np.pi, 361)
 c, r = ws.describe()["center"], ws.describe()["radius"]
-fig, axes = plt.subplots(1, 3, figsize=(12, 4.4), layout="constrained")
+fig, axes = plt.subplots(1, 3, figsize=(12, 5.2), layout="constrained")
 designs = {"O1": d_opt.indices, "I-optimal": i_opt.indices,
            "random": rng.choice(len(pool), 18, replace=False)}
 for ax, (name, idx) in zip(axes, designs.items()):
