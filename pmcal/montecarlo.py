@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._progress import Progress
-from .evaluation import position_columns, positioning_errors
+from .evaluation import orientation_columns, position_columns, positioning_errors
 from .identification import identify, identify_batch
 from .measurements import COMMON
 from .model import KinematicModel
@@ -43,6 +43,8 @@ class StrategyStatistics:
         Workspace RMS positioning error after calibration (m).
     converged : ndarray of bool, shape (trials,)
     measured_poses : int
+    rms_orientation_after : ndarray, shape (trials,) or empty
+        Workspace RMS orientation error after calibration (rad), for poses with angles.
     """
 
     strategy: str
@@ -52,6 +54,7 @@ class StrategyStatistics:
     rms_after: np.ndarray
     converged: np.ndarray
     measured_poses: int
+    rms_orientation_after: np.ndarray = field(default_factory=lambda: np.empty(0))
 
     @property
     def error_std(self) -> np.ndarray:
@@ -100,7 +103,11 @@ class MonteCarloResult:
             if st.rms_after.size:
                 entry["rms_after"] = {"median": float(np.median(st.rms_after)),
                                       "p95": float(np.percentile(st.rms_after, 95)),
-                                      "mean": float(st.rms_after.mean())}
+                                      "mean": float(st.rms_after.mean()), "unit": "m"}
+            if st.rms_orientation_after.size:
+                r = st.rms_orientation_after
+                entry["rms_orientation_after"] = {"median": float(np.median(r)), "p95": float(np.percentile(r, 95)),
+                                                  "mean": float(r.mean()), "unit": "rad"}
             out["strategies"][name] = entry
         return out
 
@@ -137,12 +144,14 @@ def _trial(model: KinematicModel, designs: dict, t: int, cfg: dict, grid) -> dic
                                weighted=weighted, noise=noise)
                 est[k], std[k], crb[k] = res.x, res.std, np.sqrt(np.diag(res.crb))
                 ok &= res.success
-        rms = np.nan
+        rms = rot = np.nan
         if grid is not None:
             calib = ParameterSet(model.legs, model.parameter_names, est)
-            e = positioning_errors(model, grid, calib, truth)["position"]
-            rms = float(np.sqrt(np.mean(e**2)))
-        out[s] = (est - truth.array, std, crb, ok, rms)
+            errs = positioning_errors(model, grid, calib, truth)
+            rms = float(np.sqrt(np.mean(errs["position"] ** 2)))
+            if "orientation" in errs:
+                rot = float(np.sqrt(np.mean(errs["orientation"] ** 2)))
+        out[s] = (est - truth.array, std, crb, ok, rms, rot)
     return out
 
 
@@ -200,6 +209,7 @@ def _chunk(model: KinematicModel, designs: dict, trials: range, cfg: dict, grid)
                 est[:, k], std[:, k], ok = res["x"], res["std"], ok & res["success"]
                 crb[k] = np.sqrt(np.diag(res["crb"][0]))
         rms = np.full(T, np.nan)
+        rot = np.full(T, np.nan)
         if grid is not None:
             G = len(grid)
             targets = np.tile(grid, (T, 1))
@@ -210,8 +220,11 @@ def _chunk(model: KinematicModel, designs: dict, trials: range, cfg: dict, grid)
                 reached = model.forward(q, truths[0], seed=targets)
             d = np.linalg.norm((reached - targets)[:, position_columns(model)], axis=1).reshape(T, G)
             rms = np.sqrt(np.mean(d**2, axis=1))
+            if orientation_columns(model).size:
+                a = np.linalg.norm((reached - targets)[:, orientation_columns(model)], axis=1).reshape(T, G)
+                rot = np.sqrt(np.mean(a**2, axis=1))
         for i in range(T):
-            rows[i][s] = (est[i] - truths[i].array, std[i], crb, bool(ok[i]), float(rms[i]))
+            rows[i][s] = (est[i] - truths[i].array, std[i], crb, bool(ok[i]), float(rms[i]), float(rot[i]))
     return rows
 
 
@@ -282,8 +295,9 @@ def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
         std = np.stack([r[s][1] for r in rows])
         conv = np.array([r[s][3] for r in rows])
         rms = np.array([r[s][4] for r in rows]) if evaluate else np.empty(0)
+        rot = np.array([r[s][5] for r in rows]) if evaluate and orientation_columns(model).size else np.empty(0)
         n_poses = sum(len(v) for v in designs[s].values())
-        out[s] = StrategyStatistics(s, err, std, rows[0][s][2], rms, conv, n_poses)
+        out[s] = StrategyStatistics(s, err, std, rows[0][s][2], rms, conv, n_poses, rot)
     settings = {"poses_per_leg": poses_per_leg, "weighted": weighted, "pooled": pooled, "criterion": criterion,
                 "method": method, "noise": {"pose": noise.pose, "joint": noise.joint}, "real_sigma": real_sigma,
                 "grid_points": 0 if grid is None else int(len(grid))}

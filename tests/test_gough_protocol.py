@@ -58,3 +58,12 @@ def test_simulate_gough_json(capsys):
         acc = st["accuracy"]
         assert acc["rms_after"] < acc["rms_before"] / 10
         assert acc["orientation"]["rms_after"] < acc["orientation"]["rms_before"] / 10
+
+
+def test_compare_gough_reports_position_and_orientation(capsys):
+    args = ["compare", "gough", "--trials", "4", "--seed", "0", "--poses-per-leg", "14", "--json"]
+    assert main(args) == 0
+    doc = json.loads(capsys.readouterr().out)
+    for st in doc["strategies"].values():
+        assert st["rms_after"]["unit"] == "m" and st["rms_orientation_after"]["unit"] == "rad"
+        assert 0 < st["rms_after"]["median"] < 1e-3 and 0 < st["rms_orientation_after"]["median"] < 1e-2

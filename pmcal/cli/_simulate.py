@@ -353,6 +353,10 @@ def format_compare(mc) -> str:
             r = e["rms_after"]
             lines.append(f"  workspace RMS position error after calibration: median {r['median']:.3e} m, "
                          f"p95 {r['p95']:.3e} m")
+        if "rms_orientation_after" in e:
+            r = e["rms_orientation_after"]
+            lines.append(f"  workspace RMS orientation error after calibration: median {r['median']:.3e} rad, "
+                         f"p95 {r['p95']:.3e} rad")
         lines.append(f"    {'leg':6s} {'param':8s} {'error std':>10s} {'predicted':>10s} {'CRB':>10s} "
                      f"{'std/pred':>9s} {'std/CRB':>8s}")
         for leg in e["legs"]:
