@@ -25,12 +25,27 @@ from .exceptions import (
     UnreachablePoseError,
     WorkspaceError,
 )
-from .calibrate import CalibrationReport, design_plan, evaluate_parameters, identify_measurements
+from .calibrate import (
+    CalibrationReport,
+    design_plan,
+    evaluate_parameters,
+    identify_measurements,
+    predicted_error_map,
+    validate_measurements,
+)
 from .design import DesignResult, exchange_design, exhaustive_design, naive_exchange_design, observability_indices
 from .evaluation import accuracy, error_sensitivity, positioning_errors, predicted_errors, prediction_matrix
 from .io import read_measurements, read_parameters, write_measurements, write_parameters, write_plan
-from .identification import IdentifiabilityReport, IdentificationResult, LegIdentifier, identifiability, identify
-from .measurements import Measurements, MeasurementSource
+from .identification import (
+    IdentifiabilityReport,
+    IdentificationResult,
+    LegIdentifier,
+    identifiability,
+    identify,
+    identify_batch,
+    predicted_covariance,
+)
+from .measurements import COMMON, Measurements, MeasurementSource
 from .model import KinematicModel, LegDerivatives, build_model
 from .montecarlo import MonteCarloResult, StrategyStatistics, monte_carlo
 from .protocol import CalibrationProtocol, CalibrationResult, LegOutcome, SerialExecutor
@@ -79,11 +94,14 @@ __all__ = [
     "DesignResult",
     # identification
     "identify",
+    "identify_batch",
     "identifiability",
+    "predicted_covariance",
     "IdentificationResult",
     "IdentifiabilityReport",
     "LegIdentifier",
     # protocol, simulation, evaluation
+    "COMMON",
     "Measurements",
     "MeasurementSource",
     "CalibrationProtocol",
@@ -108,7 +126,9 @@ __all__ = [
     "write_parameters",
     "design_plan",
     "identify_measurements",
+    "validate_measurements",
     "evaluate_parameters",
+    "predicted_error_map",
     "CalibrationReport",
     # workspaces
     "Workspace",

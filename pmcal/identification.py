@@ -30,6 +30,7 @@ __all__ = [
     "identifiability",
     "identify",
     "identify_batch",
+    "predicted_covariance",
     "LegIdentifier",
     "METHODS",
 ]
@@ -572,3 +573,50 @@ def identify_batch(
         cov = H @ np.einsum("tnp,tn,tnq->tpq", C, S, C) @ H
     std = np.sqrt(np.einsum("tpp->tp", cov))
     return {"x": x, "std": std, "crb": crb, "cov": cov, "iterations": iterations, "success": ~active}
+
+
+def predicted_covariance(
+    model: KinematicModel,
+    leg: int | str,
+    poses,
+    *,
+    params=None,
+    weighted: bool = False,
+    noise: NoiseModel | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Covariance a design will give one leg's parameters, before anything is measured.
+
+    From the identification Jacobian ``C`` and the errors-in-variables noise
+    ``S = sigma_q^2 + G Sigma_r G^T`` at the designed poses: the sandwich
+    ``(C^T C)^-1 C^T S C (C^T C)^-1`` for ordinary least squares, ``(C^T S^-1 C)^-1`` (the
+    Cramér-Rao bound) for the weighted estimator.
+
+    Parameters
+    ----------
+    model : KinematicModel
+    leg : int or str
+    poses : array_like, shape (N, m)
+        The designed poses.
+    params : array_like, shape (n_params,), optional
+        The leg's parameters (default nominal).
+    weighted : bool
+    noise : NoiseModel, optional
+        Default the mechanism's.
+
+    Returns
+    -------
+    cov : ndarray, shape (n_params, n_params)
+        Predicted covariance of the estimator.
+    crb : ndarray, shape (n_params, n_params)
+        Cramér-Rao bound of the design.
+    """
+    k = model.leg_index(leg)
+    phi = model.nominal.array[k] if params is None else np.asarray(params, float)
+    _, C, G = model.leg_jacobians(k, poses, phi)
+    sp, sq = _noise_vectors(model, noise or model.spec.noise)
+    S = sq**2 + (G**2 * sp**2).sum(axis=1)
+    crb = np.linalg.inv(C.T @ (C / S[:, None]))
+    if weighted:
+        return crb, crb
+    H = np.linalg.inv(C.T @ C)
+    return H @ (C.T @ (C * S[:, None])) @ H, crb

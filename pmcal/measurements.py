@@ -9,7 +9,7 @@ import numpy as np
 
 from .exceptions import DataError
 
-__all__ = ["Measurements", "MeasurementSource"]
+__all__ = ["COMMON", "Measurements", "MeasurementSource"]
 
 COMMON = -1
 """Value of ``Measurements.leg`` for a pose every leg uses (a common, traditional pose)."""

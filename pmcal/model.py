@@ -372,7 +372,25 @@ class KinematicModel:
         return -d.f_phi / d.f_q[:, None]
 
     def leg_jacobians(self, leg: int | str, poses, phi, q=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Joint reading, ``C = dq/dphi`` and ``G = dq/dr`` of one leg at N poses."""
+        """Joint reading, ``C = dq/dphi`` and ``G = dq/dr`` of one leg at N poses.
+
+        Parameters
+        ----------
+        leg : int or str
+        poses : array_like, shape (N, m)
+        phi : array_like, shape (n_params,) or (N, n_params)
+        q : array_like, shape (N,), optional
+            The leg's joint readings at the poses; computed by IK when omitted.
+
+        Returns
+        -------
+        q : ndarray, shape (N,)
+            Joint readings.
+        C : ndarray, shape (N, n_params)
+            Identification Jacobian ``dq/dphi``.
+        G : ndarray, shape (N, m)
+            Pose Jacobian ``dq/dr``.
+        """
         poses = _as_poses(poses, self.n_pose)
         if q is None:
             q = self.inverse_leg(leg, poses, phi)

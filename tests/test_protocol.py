@@ -205,3 +205,15 @@ def test_vectorized_monte_carlo_equals_trial_by_trial(model5r, options):
         assert np.allclose(a.reported_std, b.reported_std, rtol=1e-9, atol=0)
         assert np.allclose(a.crb_std, b.crb_std, rtol=1e-9, atol=0)
         assert np.allclose(a.rms_after, b.rms_after, rtol=1e-9, atol=1e-15)
+
+
+def test_predicted_covariance_equals_the_identification_covariance(model5r):
+    poses = model5r.workspace().sample(18, np.random.default_rng(1))
+    src = VirtualMechanism(model5r, real=model5r.nominal)
+    meas = src.measure(poses, np.zeros(18, int), seed=1)
+    for weighted in (False, True):
+        cov, crb = pmcal.predicted_covariance(model5r, 0, meas.poses, weighted=weighted)
+        res = identify(model5r, [0], meas.poses, meas.joints[:, [0]], model5r.nominal.array[[0]], weighted=weighted)
+        # the prediction is at nominal parameters, the result at the estimate: equal to first order
+        assert np.allclose(np.sqrt(np.diag(cov)), res.std, rtol=1e-2)
+        assert np.allclose(np.sqrt(np.diag(crb)), np.sqrt(np.diag(res.crb)), rtol=1e-2)

@@ -6,6 +6,7 @@ import pmcal
 import pmcal.hookspecs
 
 PUBLIC = sorted([
+    'COMMON', 'identify_batch', 'predicted_covariance', 'validate_measurements', 'predicted_error_map',
     'CalibrationProtocol', 'CalibrationReport', 'CalibrationResult', 'ConvergenceError', 'Coordinate',
     'DataError', 'DesignResult', 'DiscWorkspace', 'DuplicateMechanismError', 'IKBranch',
     'IdentifiabilityError', 'IdentifiabilityReport', 'IdentificationResult', 'Joint', 'KinematicModel',
@@ -31,7 +32,7 @@ def test_public_surface_is_pinned():
 
 
 def test_every_public_callable_is_documented():
-    missing = [n for n in PUBLIC if n != "__version__" and not (getattr(pmcal, n).__doc__ or "").strip()]
+    missing = [n for n in PUBLIC if n not in ("__version__", "COMMON") and not (getattr(pmcal, n).__doc__ or "").strip()]
     assert missing == []
 
 
