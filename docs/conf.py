@@ -73,7 +73,6 @@ sphinx_gallery_conf = {
 def _write_cli_reference(app) -> None:
     import argparse
     import io
-    from contextlib import redirect_stdout
 
     from pmcal.cli import build_parser
 

@@ -6,6 +6,16 @@ All quantities are SI (metres, radians).
 
 from __future__ import annotations
 
+from .calibrate import (
+    CalibrationReport,
+    design_plan,
+    evaluate_parameters,
+    identify_measurements,
+    predicted_error_map,
+    validate_measurements,
+)
+from .design import DesignResult, exchange_design, exhaustive_design, naive_exchange_design, observability_indices
+from .evaluation import accuracy, error_sensitivity, positioning_errors, predicted_errors, prediction_matrix
 from .exceptions import (
     ConvergenceError,
     DataError,
@@ -25,17 +35,6 @@ from .exceptions import (
     UnreachablePoseError,
     WorkspaceError,
 )
-from .calibrate import (
-    CalibrationReport,
-    design_plan,
-    evaluate_parameters,
-    identify_measurements,
-    predicted_error_map,
-    validate_measurements,
-)
-from .design import DesignResult, exchange_design, exhaustive_design, naive_exchange_design, observability_indices
-from .evaluation import accuracy, error_sensitivity, positioning_errors, predicted_errors, prediction_matrix
-from .io import read_measurements, read_parameters, write_measurements, write_parameters, write_plan
 from .identification import (
     IdentifiabilityReport,
     IdentificationResult,
@@ -45,14 +44,15 @@ from .identification import (
     identify_batch,
     predicted_covariance,
 )
+from .io import read_measurements, read_parameters, write_measurements, write_parameters, write_plan
 from .measurements import COMMON, Measurements, MeasurementSource
 from .model import KinematicModel, LegDerivatives, build_model
 from .montecarlo import MonteCarloResult, StrategyStatistics, monte_carlo
-from .protocol import CalibrationProtocol, CalibrationResult, LegOutcome, SerialExecutor
-from .simulation import VirtualMechanism, disturbed_parameters
 from .parameters import ParameterSet
 from .plugin import hookimpl, hookspec
+from .protocol import CalibrationProtocol, CalibrationResult, LegOutcome, SerialExecutor
 from .registry import PluginFailure, PluginInfo, Registry, get_mechanism, get_registry, list_mechanisms
+from .simulation import VirtualMechanism, disturbed_parameters
 from .structure import mechanism_graph, mobility
 from .types import Coordinate, IKBranch, Joint, LegData, LegTemplate, MechanismSpec, NoiseModel, Parameter
 from .workspace import DiscWorkspace, Workspace, inscribed_radius, maximal_inscribed_disc

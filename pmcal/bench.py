@@ -189,19 +189,23 @@ class BoxWorkspace(Workspace):
     margin: float = 0.0
 
     def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """``n`` poses drawn uniformly in the box."""
         return rng.uniform(self.low, self.high, size=(n, len(self.low)))
 
     def contains(self, poses) -> np.ndarray:
+        """Whether each pose lies in the box."""
         p = np.atleast_2d(np.asarray(poses, float))
         return np.all((p >= self.low) & (p <= self.high), axis=1)
 
     def grid(self, n: int) -> np.ndarray:
+        """A regular grid of about ``n`` poses over the box."""
         m = len(self.low)
         k = max(2, int(round(n ** (1.0 / m))))
         axes = [np.linspace(a, b, k) for a, b in zip(self.low, self.high)]
         return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, m)
 
     def describe(self) -> dict[str, Any]:
+        """The box as a JSON-ready dictionary."""
         return {"type": "box", "low": list(self.low), "high": list(self.high), "margin": self.margin}
 
 

@@ -343,7 +343,7 @@ def identify(
     x = x0.copy()
     status, success, it = "maximum number of iterations reached", False, 0
     if method == "gauss-newton":
-        for it in range(1, max_iter + 1):
+        for it in range(1, max_iter + 1):  # noqa: B007 (the count is reported)
             b, A, _ = linear_system(x)
             step = np.linalg.lstsq(A, b, rcond=None)[0]
             if not np.isfinite(step).all():

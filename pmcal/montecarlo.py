@@ -14,11 +14,11 @@ import numpy as np
 
 from ._progress import Progress
 from .evaluation import orientation_columns, position_columns, positioning_errors
+from .exceptions import DataError
 from .identification import identify, identify_batch
 from .measurements import COMMON
 from .model import KinematicModel
 from .parameters import ParameterSet
-from .exceptions import DataError
 from .protocol import STRATEGIES, CalibrationProtocol, SerialExecutor, _stream
 from .simulation import VirtualMechanism, disturbed_parameters
 from .types import NoiseModel
@@ -267,7 +267,6 @@ def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
     if int(trials) < 2:
         raise DataError(f"a Monte Carlo study needs at least 2 trials, got {trials}")
     noise = noise or model.spec.noise
-    L, n = model.n_legs, model.n_params
     designs = {}
     for s in strategies:
         proto = CalibrationProtocol(model, strategy=s, poses_per_leg=poses_per_leg, criterion=criterion,

@@ -320,7 +320,7 @@ class CalibrationProtocol:
                 g.add_edge(prev_update, names[3])
             prev_update = names[3]
         if self.pooled:
-            for k, leg in enumerate(self.model.legs):
+            for leg in self.model.legs:
                 for other in self.model.legs:
                     g.add_edge(f"measure:{other}", f"identify:{leg}")
         g.add_node("evaluate", kind="evaluate", leg=None)
@@ -425,7 +425,7 @@ class CalibrationProtocol:
             measured = meas
         else:
             parts = []
-            for k, leg in enumerate(model.legs):
+            for leg in model.legs:
                 poses, _ = results[f"design:{leg}"]
                 ident = results[f"identify:{leg}"]
                 legs.append(LegOutcome(leg, poses, observability_indices(ident.C[:, 0, :]), ident, 0))

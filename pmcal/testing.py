@@ -138,8 +138,10 @@ def check_jacobians(mechanism, n: int = 50, rtol: float = 1e-6) -> None:
 
 
 def check_round_trip(mechanism, n: int = 200, tol: float = 1e-12) -> None:
-    """Inverse then forward kinematics returns the pose (to ``tol``), for nominal parameters;
-    and the constraint vanishes at the IK solution."""
+    """Inverse then forward kinematics returns the pose (to ``tol``), for nominal parameters.
+
+    The constraint also vanishes at the IK solution.
+    """
     model = _model(mechanism)
     poses = _poses(model, n, seed=3)
     q = model.inverse(poses, model.nominal)

@@ -34,7 +34,21 @@ __all__ = [
 
 
 @dataclass(frozen=True)
-class Coordinate:
+class _Symbolic:
+    """A named sympy symbol with its SI unit and a one-line description (shared base)."""
+
+    symbol: sympy.Symbol
+    unit: str
+    description: str = ""
+
+    @property
+    def name(self) -> str:
+        """The symbol's name."""
+        return self.symbol.name
+
+
+@dataclass(frozen=True)
+class Coordinate(_Symbolic):
     """A pose coordinate or a joint reading.
 
     Parameters
@@ -48,18 +62,9 @@ class Coordinate:
         One line saying what the coordinate measures.
     """
 
-    symbol: sympy.Symbol
-    unit: str
-    description: str = ""
-
-    @property
-    def name(self) -> str:
-        """The symbol's name."""
-        return self.symbol.name
-
 
 @dataclass(frozen=True)
-class Parameter:
+class Parameter(_Symbolic):
     """A kinematic parameter of a leg.
 
     Parameters
@@ -71,15 +76,6 @@ class Parameter:
     description : str
         One line saying what the parameter is.
     """
-
-    symbol: sympy.Symbol
-    unit: str
-    description: str = ""
-
-    @property
-    def name(self) -> str:
-        """The symbol's name."""
-        return self.symbol.name
 
 
 @dataclass(frozen=True)

@@ -9,20 +9,6 @@ import pytest
 
 from pmcal.cli import main
 from pmcal.io import read_measurements, read_parameters, write_measurements, write_parameters
-from pmcal.protocol import CalibrationProtocol
-from pmcal.simulation import VirtualMechanism
-
-
-@pytest.fixture(scope="module")
-def run5r(model5r):
-    return CalibrationProtocol(model5r, seed=0).run(VirtualMechanism(model5r))
-
-
-@pytest.fixture()
-def csv_path(tmp_path, model5r, run5r):
-    path = tmp_path / "meas.csv"
-    write_measurements(path, model5r, run5r.measurements)
-    return path
 
 
 def _header_line(path) -> int:

@@ -7,11 +7,11 @@ import sys
 import textwrap
 
 import numpy as np
+import pmcal_planar5r
 import pytest
 import sympy
 
 import pmcal
-import pmcal_planar5r
 from pmcal.registry import Registry
 from pmcal.testing import parametrize_with_checks
 

@@ -53,7 +53,7 @@ def test_simulate_gough_json(capsys):
     assert main(["simulate", "gough", "--poses-per-leg", "14", "--json", "--seed", "2"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["workspace"]["type"] == "box"
-    for name, st in doc["strategies"].items():
+    for st in doc["strategies"].values():
         assert len(st["legs"]) == 6 and all(leg["converged"] for leg in st["legs"])
         acc = st["accuracy"]
         assert acc["rms_after"] < acc["rms_before"] / 10

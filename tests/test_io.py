@@ -16,24 +16,9 @@ from pmcal.exceptions import (
     UnreachablePoseError,
     WorkspaceError,
 )
-from pmcal.io import read_measurements, read_parameters, write_measurements, write_parameters, write_plan
+from pmcal.io import read_measurements, read_parameters, write_parameters, write_plan
 from pmcal.measurements import Measurements
 from pmcal.parameters import ParameterSet
-from pmcal.protocol import CalibrationProtocol
-from pmcal.simulation import VirtualMechanism
-
-
-@pytest.fixture(scope="module")
-def run5r(model5r):
-    """An in-memory divide-and-conquer calibration of the 5R (seed 0)."""
-    return CalibrationProtocol(model5r, seed=0).run(VirtualMechanism(model5r))
-
-
-@pytest.fixture()
-def csv_path(tmp_path, model5r, run5r):
-    path = tmp_path / "meas.csv"
-    write_measurements(path, model5r, run5r.measurements)
-    return path
 
 
 def _r(v) -> str:

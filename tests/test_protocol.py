@@ -6,11 +6,11 @@ import dataclasses
 
 import networkx as nx
 import numpy as np
+import pmcal_planar5r
 import pytest
 import sympy
 
 import pmcal
-import pmcal_planar5r
 from pmcal.identification import LegIdentifier, identifiability, identify
 from pmcal.montecarlo import monte_carlo
 from pmcal.protocol import CalibrationProtocol
@@ -137,7 +137,7 @@ def test_too_few_poses_is_refused(model5r):
 def test_estimator_shape(model5r):
     est = LegIdentifier(model5r, "1")
     with pytest.raises(pmcal.NotFittedError, match="fit"):
-        est.params_
+        _ = est.params_
     src = VirtualMechanism(model5r, noise=NO_NOISE)
     poses = model5r.workspace().sample(18, np.random.default_rng(0))
     meas = src.measure(poses, np.zeros(18, int), seed=0)

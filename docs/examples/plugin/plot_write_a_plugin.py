@@ -11,10 +11,10 @@ hand (no installation), check it with the compliance kit, and calibrate it.
 
 import matplotlib.pyplot as plt
 import numpy as np
+import pmcal_2rpr  # docs/plugin_example/pmcal_2rpr.py
 
 import pmcal
 import pmcal.testing
-import pmcal_2rpr  # docs/plugin_example/pmcal_2rpr.py
 
 registry = pmcal.Registry(autoload=False)   # a registry of our own, without the installed plugins
 registry.register(pmcal_2rpr, "example")
