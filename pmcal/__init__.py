@@ -55,7 +55,7 @@ from .registry import PluginFailure, PluginInfo, Registry, get_mechanism, get_re
 from .simulation import VirtualMechanism, disturbed_parameters
 from .structure import mechanism_graph, mobility
 from .types import Coordinate, IKBranch, Joint, LegData, LegTemplate, MechanismSpec, NoiseModel, Parameter
-from .workspace import DiscWorkspace, Workspace, inscribed_radius, maximal_inscribed_disc
+from .workspace import BoxWorkspace, DiscWorkspace, Workspace, inscribed_radius, maximal_inscribed_disc
 
 __version__ = "0.1.0"
 
@@ -133,6 +133,7 @@ __all__ = [
     # workspaces
     "Workspace",
     "DiscWorkspace",
+    "BoxWorkspace",
     "inscribed_radius",
     "maximal_inscribed_disc",
     # errors

@@ -151,12 +151,22 @@ def check_round_trip(mechanism, n: int = 200, tol: float = 1e-12) -> None:
         res = np.abs(f / d.f_q).max()
         assert res < tol * 10, f"{model.name}, leg {leg}: IK leaves a residual |f/f_q| = {res:.2e}"
     back = model.forward(q, model.nominal)
-    err = float(np.abs(back - poses).max())
-    assert err < tol, f"{model.name}: IK/FK round trip error {err:.2e} > {tol}"
+    errs = np.abs(back - poses).max(axis=1)
+    worst = int(np.argmax(errs))
+    assert errs[worst] < tol, (
+        f"{model.name}: IK/FK round trip error {errs[worst]:.2e} > {tol} at workspace pose {poses[worst].tolist()} "
+        f"(FK returned {back[worst].tolist()}; {int((errs >= tol).sum())} of {len(poses)} poses fail). FK landed in "
+        "another assembly mode or a singular region: check the workspace's conditioning margin and assembly "
+        "mode, and the forward closed form or the Newton seed (spec.home)"
+    )
 
 
 def check_workspace(mechanism, n: int = 500) -> None:
-    """Workspace samples are deterministic, contained, reachable and well conditioned."""
+    """Workspace samples are deterministic, contained, reachable and well conditioned.
+
+    Well conditioned: every sample's conditioning index (:meth:`pmcal.KinematicModel.conditioning`)
+    is at least the workspace's ``margin``, and every sample has the assembly mode of the first.
+    """
     model = _model(mechanism)
     ws = model.workspace()
     a = ws.sample(n, np.random.default_rng(7))
@@ -165,6 +175,20 @@ def check_workspace(mechanism, n: int = 500) -> None:
     assert a.shape == (n, model.n_pose), f"{model.name}: sample returned shape {a.shape}"
     assert ws.contains(a).all(), f"{model.name}: the workspace's own samples are not all contained"
     assert model.reachable(a, model.nominal).all(), f"{model.name}: some workspace samples are unreachable"
+    margin = float(getattr(ws, "margin", 0.0))
+    cond = model.conditioning(a, model.nominal)
+    bad = np.flatnonzero(cond < margin * (1.0 - 1e-6))
+    assert bad.size == 0, (
+        f"{model.name}: {bad.size} of {n} workspace samples are less well conditioned than the workspace's "
+        f"margin {margin:g} (lowest index {cond.min():.3g} at pose {a[int(np.argmin(cond))].tolist()}); "
+        "restrict contains()/sample() to usable poses, e.g. with pmcal.BoxWorkspace"
+    )
+    signs = model.singularity(a, model.nominal)["type2_sign"]
+    assert np.all(signs == signs[0]), (
+        f"{model.name}: the workspace samples span {np.unique(signs).size} assembly modes (sign of det df/dr), "
+        f"e.g. poses {a[0].tolist()} and {a[int(np.argmax(signs != signs[0]))].tolist()}; a usable workspace "
+        "stays in one (pass a reference pose)"
+    )
     g = ws.grid(200)
     assert g.ndim == 2 and g.shape[1] == model.n_pose and len(g) > 0, f"{model.name}: bad grid shape {g.shape}"
     desc = ws.describe()

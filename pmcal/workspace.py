@@ -3,29 +3,47 @@
 A workspace is an object with :meth:`Workspace.sample` (candidate poses for pose design),
 :meth:`Workspace.contains` (is a pose usable?), :meth:`Workspace.grid` (evaluation points) and
 :meth:`Workspace.describe` (what ``pmcal info`` and ``--json`` report). Plugins build theirs
-from the helpers here, e.g. :func:`maximal_inscribed_disc` for planar mechanisms.
+from the helpers here: :func:`maximal_inscribed_disc` for planar point mechanisms, and
+:class:`BoxWorkspace` (a box of pose coordinates, position and orientation, filtered by the
+model's usability test) for any other.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from scipy.stats import qmc
 
-from .exceptions import WorkspaceError
+from .exceptions import DataError, WorkspaceError
 
 if TYPE_CHECKING:  # pragma: no cover
     from .model import KinematicModel
     from .parameters import ParameterSet
 
-__all__ = ["Workspace", "DiscWorkspace", "maximal_inscribed_disc", "inscribed_radius"]
+__all__ = ["Workspace", "DiscWorkspace", "BoxWorkspace", "maximal_inscribed_disc", "inscribed_radius"]
+
+#: Seed of the scrambled Halton sequence of :meth:`BoxWorkspace.grid` and
+#: :meth:`BoxWorkspace.usable_fraction` (fixed: the grid never changes).
+GRID_SEED = 20250613
+
+#: Relative tolerance on the box bounds in :meth:`BoxWorkspace.contains` (bounds are inclusive).
+_BOX_RTOL = 1e-12
 
 
 class Workspace(ABC):
-    """The usable workspace of a mechanism (SI units)."""
+    """The usable workspace of a mechanism (SI units).
 
+    Subclass it and implement the four methods below, or use :class:`DiscWorkspace` or
+    :class:`BoxWorkspace`. Set the attribute ``margin`` to the conditioning margin the workspace
+    was built for: the compliance kit checks that every sample is that well conditioned
+    (:meth:`pmcal.KinematicModel.conditioning`) and shares one assembly mode.
+    """
+
+    #: The minimum conditioning index of the usable poses (dimensionless).
     margin: float = 0.0
 
     @abstractmethod
@@ -85,6 +103,222 @@ class DiscWorkspace(Workspace):
     def describe(self) -> dict[str, Any]:
         """``{"type": "disc", "center": [x, y], "radius": r, "margin": m}`` in metres."""
         return {"type": "disc", "center": list(map(float, self.center)), "radius": float(self.radius), "margin": self.margin}
+
+
+class BoxWorkspace(Workspace):
+    """A box of pose coordinates, restricted to the poses that are usable for a model.
+
+    The box is a product of intervals of the pose coordinates (position in m, orientation in
+    rad). A pose of the box is usable when every leg reaches it in the working mode, the
+    conditioning index (:meth:`pmcal.KinematicModel.conditioning`, angle columns homogenised by
+    the spec's ``characteristic_length``) is at least ``margin``, and its assembly mode is that
+    of the ``reference`` pose (:meth:`pmcal.KinematicModel.usable`). Samples are drawn uniformly
+    over the usable part of the box by rejection; the evaluation grid is a scrambled Halton set
+    filtered the same way. The typical use, in a plugin's ``workspace(model, margin)``::
+
+        return pmcal.BoxWorkspace(model, lower=(-0.1, -0.1, -0.3), upper=(0.1, 0.1, 0.3), margin=margin)
+
+    Subclasses may override ``_usable(poses)`` (a mask over poses already inside the box) and
+    ``_assembly_sign(pose)`` with faster or stricter tests (leg length limits, joint angles).
+
+    Parameters
+    ----------
+    model : pmcal.KinematicModel
+        The mechanism's model.
+    lower, upper : sequence of float
+        Bounds of the box, one per pose coordinate in the spec's order and units (m or rad);
+        inclusive.
+    margin : float
+        Minimum conditioning index, in ``[0, 1)``.
+    params : pmcal.ParameterSet, optional
+        The parameters the workspace is built for; default the model's nominal ones.
+    reference : sequence of float, optional
+        A pose whose assembly mode every usable pose shares; default the spec's ``home``. It
+        must itself be usable.
+
+    Raises
+    ------
+    WorkspaceError
+        On bounds of the wrong count or not increasing, a margin outside ``[0, 1)``, or a
+        reference pose that is not usable (the message gives its conditioning index).
+    """
+
+    def __init__(
+        self,
+        model: KinematicModel,
+        lower: Sequence[float],
+        upper: Sequence[float],
+        margin: float = 0.0,
+        *,
+        params: ParameterSet | None = None,
+        reference: Sequence[float] | None = None,
+    ):
+        # The spec, not the model, is kept across pickling (a model pickles its workspaces).
+        self._model: KinematicModel | None = model
+        self._spec = model.spec
+        self.name = model.name
+        self.pose_names = tuple(model.pose_names)
+        self.units = tuple(c.unit for c in model.spec.pose)
+        self.params = model.nominal if params is None else params
+        self.lower = np.array(lower, dtype=float)
+        self.upper = np.array(upper, dtype=float)
+        m = len(self.pose_names)
+        if self.lower.shape != (m,) or self.upper.shape != (m,) or not np.all(self.upper > self.lower):
+            raise WorkspaceError(
+                f"{self.name}: box bounds must be {m} increasing (lower, upper) pairs for "
+                f"{list(self.pose_names)} (units {list(self.units)}), got {list(lower)}, {list(upper)}"
+            )
+        self.margin = float(margin)
+        if not 0.0 <= self.margin < 1.0:
+            raise WorkspaceError(f"{self.name}: the conditioning margin must be in [0, 1), got {margin}")
+        ref = model.spec.home if reference is None else reference
+        if ref is None:
+            ref = 0.5 * (self.lower + self.upper)
+        self.reference = np.array(ref, dtype=float)
+        if not hasattr(self, "characteristic_length"):  # a subclass may have set its own
+            self.characteristic_length = model.spec.characteristic_length
+        self._fraction: float | None = None
+        self._sign: float | None = None  # no assembly-mode test while the reference's sign is computed
+        self._sign = self._assembly_sign(self.reference)
+        if not self.contains(self.reference[None, :])[0]:
+            cond = float(self.conditioning(self.reference[None, :])[0])
+            raise WorkspaceError(
+                f"{self.name}: the reference pose {self.reference.tolist()} is not usable for margin "
+                f"{self.margin} (in the box: {bool(self.in_box(self.reference)[0])}, conditioning index "
+                f"{cond:.3g}); lower the margin or choose another reference pose"
+            )
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        state["_model"] = None  # rebuilt from the spec on demand
+        return state
+
+    @property
+    def model(self) -> KinematicModel:
+        """The model the workspace tests usability with (rebuilt from the spec after unpickling)."""
+        if self._model is None:
+            from .model import build_model
+
+            self._model = build_model(self._spec)
+        return self._model
+
+    # -- the predicate ---------------------------------------------------------------------------
+    def _as_poses(self, poses) -> np.ndarray:
+        p = np.asarray(poses, dtype=float)
+        if p.ndim == 1:
+            p = p[None, :]
+        if p.ndim != 2 or p.shape[1] != len(self.pose_names):
+            raise DataError(f"poses must have shape (N, {len(self.pose_names)}) {list(self.pose_names)}, got {np.shape(poses)}")
+        return p
+
+    def _assembly_sign(self, pose: np.ndarray) -> float | None:
+        """Assembly-mode label of ``pose`` (the sign of ``det df/dr``; None if not square)."""
+        if self.model.n_legs != self.model.n_pose:
+            return None
+        return self.model.assembly_sign(pose, self.params)
+
+    def _usable(self, poses: np.ndarray) -> np.ndarray:
+        """Mask of the usable poses among poses inside the box."""
+        return self.model.usable(poses, self.params, self.margin, sign=self._sign)
+
+    def conditioning(self, poses) -> np.ndarray:
+        """Conditioning index (dimensionless, in ``[0, 1]``) at N poses."""
+        return self.model.conditioning(self._as_poses(poses), self.params)
+
+    def in_box(self, poses) -> np.ndarray:
+        """Mask ``(N,)`` of poses inside the box (inclusive, 1e-12 relative tolerance)."""
+        p = self._as_poses(poses)
+        tol = _BOX_RTOL * np.maximum(np.abs(self.lower), np.abs(self.upper))
+        return np.all((p >= self.lower - tol) & (p <= self.upper + tol), axis=1)
+
+    def contains(self, poses) -> np.ndarray:
+        """Mask ``(N,)`` of usable poses: inside the box and usable."""
+        p = self._as_poses(poses)
+        out = self.in_box(p)
+        idx = np.flatnonzero(out)
+        if idx.size:
+            out[idx] = self._usable(p[idx])
+        return out
+
+    # -- sampling --------------------------------------------------------------------------------
+    def _uniform_box(self, u: np.ndarray) -> np.ndarray:
+        return self.lower + u * (self.upper - self.lower)
+
+    def usable_fraction(self, n: int = 100_000) -> float:
+        """Fraction of the box that is usable, estimated on ``n`` scrambled Halton points."""
+        halton = qmc.Halton(d=len(self.pose_names), scramble=True, seed=GRID_SEED)
+        return float(self.contains(self._uniform_box(halton.random(n))).mean())
+
+    def _acceptance(self) -> float:
+        if self._fraction is None:
+            self._fraction = max(self.usable_fraction(4096), 1e-3)
+        return self._fraction
+
+    def _filtered(self, n: int, draw, what: str) -> np.ndarray:
+        """The first ``n`` usable rows of batches ``draw(size)`` of unit-cube points."""
+        n = int(n)
+        m = len(self.pose_names)
+        if n <= 0:
+            return np.empty((0, m))
+        acc = self._acceptance()
+        chunks: list[np.ndarray] = []
+        have = 0
+        for _ in range(100):
+            cand = self._uniform_box(draw(int(np.ceil(1.1 * (n - have) / acc)) + 16))
+            good = cand[self.contains(cand)]
+            chunks.append(good)
+            have += good.shape[0]
+            if have >= n:
+                return np.concatenate(chunks)[:n]
+        raise WorkspaceError(f"{self.name}: {what} found {have} of {n} usable poses (the workspace is almost empty)")
+
+    def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """Exactly ``n`` poses drawn uniformly in the usable workspace, shape ``(n, m)``.
+
+        Rejection sampling from the uniform distribution on the box, in vectorised batches; the
+        result depends only on the state of ``rng`` (seed it for reproducible draws).
+
+        Raises
+        ------
+        WorkspaceError
+            If too few candidates are accepted (the workspace is almost empty).
+        """
+        m = len(self.pose_names)
+        return self._filtered(n, lambda size: rng.uniform(0.0, 1.0, (size, m)), "rejection sampling")
+
+    def grid(self, n: int) -> np.ndarray:
+        """``n`` deterministic evaluation poses: the first usable points of a scrambled Halton set.
+
+        The Halton sequence (scipy.stats.qmc, seed :data:`GRID_SEED`) covers the box evenly; its
+        points are taken in order and filtered by :meth:`contains`, so ``grid(n)`` is the first
+        ``n`` rows of ``grid(n + 1)``.
+        """
+        halton = qmc.Halton(d=len(self.pose_names), scramble=True, seed=GRID_SEED)
+        return self._filtered(n, halton.random, "the grid")
+
+    def describe(self) -> dict[str, Any]:
+        """JSON-ready description of the box (SI units).
+
+        Returns
+        -------
+        dict
+            ``type`` ("box"), ``bounds`` (``{coordinate: [lower, upper]}`` in m or rad),
+            ``units``, ``margin``, ``conditioning`` (how the index is computed),
+            ``characteristic_length`` (m, or None), ``reference`` (the pose fixing the assembly
+            mode) and ``usable_fraction`` (of the box, on 4096 Halton points).
+        """
+        names = self.pose_names
+        homogenised = ", orientation columns divided by characteristic_length" if self.characteristic_length else ""
+        return {
+            "type": "box",
+            "bounds": {n: [float(lo), float(hi)] for n, lo, hi in zip(names, self.lower, self.upper)},
+            "units": dict(zip(names, self.units)),
+            "margin": self.margin,
+            "conditioning": "inverse condition number of dq/dr" + homogenised,
+            "characteristic_length": self.characteristic_length,
+            "reference": self.reference.tolist(),
+            "usable_fraction": round(self._acceptance(), 4),
+        }
 
 
 def inscribed_radius(

@@ -6,7 +6,7 @@ import pmcal
 import pmcal.hookspecs
 
 PUBLIC = sorted([
-    'COMMON', 'identify_batch', 'predicted_covariance', 'validate_measurements', 'predicted_error_map',
+    'BoxWorkspace', 'COMMON', 'identify_batch', 'predicted_covariance', 'validate_measurements', 'predicted_error_map',
     'CalibrationProtocol', 'CalibrationReport', 'CalibrationResult', 'ConvergenceError', 'Coordinate',
     'DataError', 'DesignResult', 'DiscWorkspace', 'DuplicateMechanismError', 'IKBranch',
     'IdentifiabilityError', 'IdentifiabilityReport', 'IdentificationResult', 'Joint', 'KinematicModel',

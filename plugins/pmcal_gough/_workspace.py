@@ -27,7 +27,6 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from scipy.stats import qmc
 
 import pmcal
 from pmcal import WorkspaceError
@@ -39,10 +38,6 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = ["GoughWorkspace"]
 
-#: Seed of the scrambled Halton sequence of :meth:`GoughWorkspace.grid` (fixed: the grid never
-#: changes).
-GRID_SEED = 20250613
-
 #: Squarings of the normalised Gram matrix bounding its largest eigenvalue in
 #: :func:`_conditioned` (3: the bound uses the 8th power, tight to about 0.2 % here).
 _SQUARINGS = 3
@@ -53,9 +48,6 @@ _BOUND_RTOL = 1e-6
 #: Below this margin :func:`_conditioned` compares the SVD index directly: the squared singular
 #: values of the Gram matrix no longer resolve the threshold.
 _FAST_MIN_MARGIN = 1e-3
-
-#: Relative tolerance on the box bounds in :meth:`GoughWorkspace.contains` (bounds are inclusive).
-_BOX_RTOL = 1e-12
 
 
 def _inverse_condition(G: np.ndarray) -> np.ndarray:
@@ -127,8 +119,11 @@ def _conditioned(G: np.ndarray, margin: float) -> np.ndarray:
     return ok
 
 
-class GoughWorkspace(pmcal.Workspace):
+class GoughWorkspace(pmcal.BoxWorkspace):
     """A box of poses restricted to the usable ones (see the module docstring).
+
+    A :class:`pmcal.BoxWorkspace` whose usability test is a closed-form numpy kernel of the UPS
+    legs and also enforces the leg length limits.
 
     Parameters
     ----------
@@ -161,39 +156,18 @@ class GoughWorkspace(pmcal.Workspace):
         characteristic_length: float,
         reference: Sequence[float],
     ):
-        # Only numbers and names are kept (no reference to the model): the workspace pickles
-        # cheaply, e.g. inside a model shipped to a dask worker.
-        self.name = model.name
-        self.pose_names = tuple(model.pose_names)
-        self.units = tuple(c.unit for c in model.spec.pose)
-        self.legs = tuple(model.legs)
-        self.lower = np.array(lower, dtype=float)
-        self.upper = np.array(upper, dtype=float)
         self.length_limits = np.array(length_limits, dtype=float)
-        self.margin = float(margin)
-        self.characteristic_length = float(characteristic_length)
-        self.reference = np.array(reference, dtype=float)
-        m = model.n_pose
-        if self.lower.shape != (m,) or self.upper.shape != (m,) or np.any(self.upper <= self.lower):
-            raise WorkspaceError(
-                f"{model.name}: box bounds must be {m} increasing pairs, got {lower}, {upper}"
-            )
         if self.length_limits.shape != (model.n_legs, 2):
             raise WorkspaceError(
                 f"{model.name}: need (min, max) leg length limits (m) for {model.n_legs} legs"
             )
+        self.legs = tuple(model.legs)
+        self.characteristic_length = float(characteristic_length)
         names = model.parameter_names
         self._gain = params.array[:, names.index("g")] if "g" in names else np.ones(model.n_legs)
         self._A = params.array[:, [names.index(n) for n in ("Ax", "Ay", "Az")]]
         self._B = params.array[:, [names.index(n) for n in ("Bx", "By", "Bz")]]
-        self._fraction: float | None = None
-        self._sign = 0.0  # no assembly-mode test while the reference's own sign is computed
-        self._sign = float(self._evaluate(self.reference[None, :])[2][0])
-        if not self.contains(self.reference[None, :])[0]:
-            raise WorkspaceError(
-                f"{model.name}: the reference pose {self.reference.tolist()} is not usable for "
-                f"margin {self.margin}; lower the margin"
-            )
+        super().__init__(model, lower, upper, margin, params=params, reference=reference)
 
     # -- the predicate ---------------------------------------------------------------------------
     def _kinematics(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -240,6 +214,9 @@ class GoughWorkspace(pmcal.Workspace):
         G = np.nan_to_num(G, nan=0.0, posinf=0.0, neginf=0.0)
         return lengths, _inverse_condition(G), np.sign(np.linalg.det(G))
 
+    def _assembly_sign(self, pose: np.ndarray) -> float:
+        return float(self._evaluate(np.atleast_2d(pose))[2][0])
+
     def conditioning(self, poses) -> np.ndarray:
         """Homogenised conditioning index (dimensionless, in ``[0, 1]``) at N poses."""
         return self._evaluate(self._as_poses(poses))[1]
@@ -247,31 +224,6 @@ class GoughWorkspace(pmcal.Workspace):
     def leg_lengths(self, poses) -> np.ndarray:
         """Leg lengths ``rho0 + g q`` (m) at N poses, shape ``(N, n_legs)``."""
         return self._kinematics(self._as_poses(poses))[0]
-
-    def _as_poses(self, poses) -> np.ndarray:
-        p = np.asarray(poses, dtype=float)
-        if p.ndim == 1:
-            p = p[None, :]
-        if p.ndim != 2 or p.shape[1] != len(self.pose_names):
-            raise pmcal.DataError(
-                f"poses must have shape (N, {len(self.pose_names)}), got {np.shape(poses)}"
-            )
-        return p
-
-    def in_box(self, poses) -> np.ndarray:
-        """Mask ``(N,)`` of poses inside the box (inclusive, 1e-12 relative tolerance)."""
-        p = self._as_poses(poses)
-        tol = _BOX_RTOL * np.maximum(np.abs(self.lower), np.abs(self.upper))
-        return np.all((p >= self.lower - tol) & (p <= self.upper + tol), axis=1)
-
-    def contains(self, poses) -> np.ndarray:
-        """Mask ``(N,)`` of usable poses: in the box, strokes respected, conditioned, same mode."""
-        p = self._as_poses(poses)
-        out = self.in_box(p)
-        idx = np.flatnonzero(out)
-        if idx.size:
-            out[idx] = self._usable(p[idx])
-        return out
 
     def _usable(self, p: np.ndarray) -> np.ndarray:
         """Mask of the usable poses among poses of the box (strokes, conditioning, mode)."""
@@ -283,104 +235,16 @@ class GoughWorkspace(pmcal.Workspace):
         if sub.size:
             Gs = G[sub]
             good = _conditioned(Gs, self.margin)
-            if self._sign != 0.0:
+            if self._sign:
                 good &= np.sign(np.linalg.det(Gs)) == self._sign
             ok[sub] = good
         return ok
 
-    # -- sampling --------------------------------------------------------------------------------
-    def _uniform_box(self, u: np.ndarray) -> np.ndarray:
-        return self.lower + u * (self.upper - self.lower)
-
-    def usable_fraction(self, n: int = 100_000) -> float:
-        """Fraction of the box that is usable, estimated on ``n`` scrambled Halton points."""
-        halton = qmc.Halton(d=len(self.pose_names), scramble=True, seed=GRID_SEED)
-        return float(self.contains(self._uniform_box(halton.random(n))).mean())
-
-    def _acceptance(self) -> float:
-        if self._fraction is None:
-            self._fraction = max(self.usable_fraction(4096), 1e-3)
-        return self._fraction
-
-    def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
-        """Exactly ``n`` poses drawn uniformly in the usable workspace, shape ``(n, 6)``.
-
-        Rejection sampling from the uniform distribution on the box, in vectorised batches; the
-        result depends only on the state of ``rng`` (seed it for reproducible draws).
-
-        Raises
-        ------
-        WorkspaceError
-            If too few candidates are accepted (the workspace is almost empty).
-        """
-        n = int(n)
-        m = len(self.pose_names)
-        if n <= 0:
-            return np.empty((0, m))
-        acc = self._acceptance()
-        chunks: list[np.ndarray] = []
-        have = 0
-        for _ in range(100):
-            batch = int(np.ceil(1.1 * (n - have) / acc)) + 16
-            cand = self._uniform_box(rng.uniform(0.0, 1.0, (batch, m)))
-            good = cand[self.contains(cand)]
-            chunks.append(good)
-            have += good.shape[0]
-            if have >= n:
-                return np.concatenate(chunks)[:n]
-        raise WorkspaceError(f"{self.name}: rejection sampling accepted {have} of {n} poses")
-
-    def grid(self, n: int) -> np.ndarray:
-        """``n`` deterministic evaluation poses: the first usable points of a scrambled Halton set.
-
-        The Halton sequence (scipy.stats.qmc, seed :data:`GRID_SEED`) covers the box evenly; its
-        points are taken in order and filtered by :meth:`contains`, so ``grid(n)`` is the first
-        ``n`` rows of ``grid(n + 1)``.
-        """
-        n = int(n)
-        m = len(self.pose_names)
-        if n <= 0:
-            return np.empty((0, m))
-        halton = qmc.Halton(d=m, scramble=True, seed=GRID_SEED)
-        acc = self._acceptance()
-        chunks: list[np.ndarray] = []
-        have = 0
-        for _ in range(100):
-            cand = self._uniform_box(halton.random(int(np.ceil(1.1 * (n - have) / acc)) + 16))
-            good = cand[self.contains(cand)]
-            chunks.append(good)
-            have += good.shape[0]
-            if have >= n:
-                return np.concatenate(chunks)[:n]
-        raise WorkspaceError(f"{self.name}: the grid found {have} of {n} usable poses")
-
     def describe(self) -> dict[str, Any]:
-        """JSON-ready description: the box, the margin, the leg length limits (SI units).
+        """JSON-ready description: the box of :meth:`pmcal.BoxWorkspace.describe` and the leg limits.
 
-        Returns
-        -------
-        dict
-            ``type`` ("box"), ``bounds`` (``{coordinate: [lower, upper]}`` in m or rad),
-            ``units``, ``margin``, ``conditioning`` (how the index is homogenised),
-            ``characteristic_length`` (m), ``leg_length_limits`` (``{leg: [min, max]}`` in m),
-            ``reference`` (the pose fixing the assembly mode) and ``usable_fraction`` (of the box,
-            on 4096 Halton points).
+        The leg length limits are under ``leg_length_limits`` (``{leg: [min, max]}`` in m).
         """
-        names = self.pose_names
-        bounds = {n: [float(lo), float(hi)] for n, lo, hi in zip(names, self.lower, self.upper)}
-        limits = {
-            leg: [float(lo), float(hi)]
-            for leg, (lo, hi) in zip(self.legs, self.length_limits)
-        }
-        return {
-            "type": "box",
-            "bounds": bounds,
-            "units": dict(zip(self.pose_names, self.units)),
-            "margin": self.margin,
-            "conditioning": "inverse condition number of dq/dr, orientation columns divided by "
-            "characteristic_length",
-            "characteristic_length": self.characteristic_length,
-            "leg_length_limits": limits,
-            "reference": self.reference.tolist(),
-            "usable_fraction": round(self._acceptance(), 4),
-        }
+        out = super().describe()
+        out["leg_length_limits"] = {leg: [float(lo), float(hi)] for leg, (lo, hi) in zip(self.legs, self.length_limits)}
+        return out

@@ -48,7 +48,7 @@ def _common(p: argparse.ArgumentParser, *, strategy: bool) -> None:
                    help="seed of every random draw: candidate poses, noise, real parameters (default: 0)")
     p.add_argument("--noise", type=float, default=None, metavar="SIGMA",
                    help="standard deviation of the measurement noise, the same for every pose coordinate "
-                        "(m or rad) and joint reading (rad); default: the plugin's noise model. With 0 the "
+                        "(m or rad) and joint reading (rad or m, as the joint); default: the plugin's noise model. With 0 the "
                         "measurements are exact and the plugin's noise model is stated for covariances")
     p.add_argument("--margin", type=float, default=None, metavar="M",
                    help="conditioning margin of the usable workspace, in [0, 1) (default: the plugin's)")
