@@ -23,6 +23,12 @@ class CompiledLeg:
         The constraint ``f(r, q, phi)``.
     derivatives : callable
         Returns the list ``[f, df/dq, df/dphi_1..n, df/dr_1..m]`` (common subexpressions shared).
+    jacobian_c : callable
+        Returns the list ``[dq/dphi_1..n]``: the identification Jacobian
+        ``C = -(df/dq)^-1 df/dphi`` (implicit function theorem), compiled as such.
+    jacobians : callable
+        Returns the list ``[dq/dphi_1..n, dq/dr_1..m]``: ``C`` and the pose Jacobian
+        ``G = -(df/dq)^-1 df/dr``.
     ik : dict of str to callable
         Closed-form IK per branch name, ``(*r, *phi) -> q``.
     seeds : dict of str to callable
@@ -33,6 +39,8 @@ class CompiledLeg:
 
     f: Callable
     derivatives: Callable
+    jacobian_c: Callable
+    jacobians: Callable
     ik: dict
     seeds: dict
     expressions: dict
@@ -63,6 +71,11 @@ def compile_leg(spec: MechanismSpec) -> CompiledLeg:
     args = [*r, q, *phi]
     f_fn = sympy.lambdify(args, f, modules="numpy", cse=True)
     d_fn = sympy.lambdify(args, list(exprs.values()), modules="numpy", cse=True)
+    # dq/dx = -f_x / f_q, compiled as such: cse computes the reciprocal of f_q once
+    c_exprs = [-exprs[f"f_{p.name}"] / exprs["f_q"] for p in phi]
+    g_exprs = [-exprs[f"f_{c.name}"] / exprs["f_q"] for c in r]
+    c_fn = sympy.lambdify(args, c_exprs, modules="numpy", cse=True)
+    cg_fn = sympy.lambdify(args, c_exprs + g_exprs, modules="numpy", cse=True)
     ik: dict[str, Callable] = {}
     seeds: dict[str, Callable] = {}
     for branch in leg.ik_branches:
@@ -70,7 +83,8 @@ def compile_leg(spec: MechanismSpec) -> CompiledLeg:
             ik[branch.name] = sympy.lambdify([*r, *phi], sympy.sympify(branch.solution), modules="numpy", cse=True)
         if branch.seed is not None:
             seeds[branch.name] = sympy.lambdify([*r, *phi], sympy.sympify(branch.seed), modules="numpy")
-    return CompiledLeg(f_fn, d_fn, ik, seeds, exprs)
+    return CompiledLeg(f_fn, d_fn, c_fn, cg_fn, ik, seeds, exprs)
+
 
 
 def broadcast_columns(values, n: int) -> np.ndarray:

@@ -368,8 +368,9 @@ class KinematicModel:
         poses = _as_poses(poses, self.n_pose)
         if q is None:
             q = self.inverse_leg(leg, poses, phi)
-        d = self.derivatives(poses, q, phi)
-        return -d.f_phi / d.f_q[:, None]
+        r, p = self._args(poses, phi)
+        with np.errstate(all="ignore"):  # f_q = 0 (a type I singularity) gives inf, as the division would
+            return broadcast_columns(self.compiled.jacobian_c(*r, np.asarray(q, float), *p), poses.shape[0])
 
     def leg_jacobians(self, leg: int | str, poses, phi, q=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Joint reading, ``C = dq/dphi`` and ``G = dq/dr`` of one leg at N poses.
@@ -394,8 +395,12 @@ class KinematicModel:
         poses = _as_poses(poses, self.n_pose)
         if q is None:
             q = self.inverse_leg(leg, poses, phi)
-        d = self.derivatives(poses, q, phi)
-        return np.asarray(q, float), -d.f_phi / d.f_q[:, None], -d.f_r / d.f_q[:, None]
+        q = np.asarray(q, float)
+        r, p = self._args(poses, phi)
+        with np.errstate(all="ignore"):
+            cg = broadcast_columns(self.compiled.jacobians(*r, q, *p), poses.shape[0])
+        k = self.n_params
+        return q, cg[:, :k], cg[:, k:]
 
     def pose_jacobian(self, poses, params: ParameterSet, q=None) -> np.ndarray:
         """Stacked ``G = dq/dr`` of all legs at N poses, shape ``(N, n_legs, m)``."""
