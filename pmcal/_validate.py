@@ -64,6 +64,11 @@ def validate_spec(spec: MechanismSpec, plugin: str = "<unknown>") -> None:
         raise SpecError(f"{where}: working mode {spec.working_mode!r} is not an IK branch; branches: {branches}")
     if not spec.legs:
         raise SpecError(f"{where}: no legs declared")
+    if len(spec.legs) < len(spec.pose):
+        raise SpecError(
+            f"{where}: {len(spec.legs)} legs for {len(spec.pose)} pose coordinates {list(pose)}; pmcal needs at "
+            "least one actuated leg per pose coordinate (more legs: redundant actuation, e.g. cable robots)"
+        )
     names = spec.leg_names
     if len(set(names)) != len(names):
         raise SpecError(f"{where}: leg names repeat: {names}")

@@ -164,6 +164,11 @@ class KinematicModel:
 
     # -- helpers -------------------------------------------------------------------------------
     def _args(self, poses: np.ndarray, phi) -> tuple[list, list]:
+        if isinstance(phi, ParameterSet):
+            raise DataError(
+                f"this function of {self.name} takes one leg's parameter array (shape ({self.n_params},) or "
+                f"(N, {self.n_params})), got a ParameterSet; pass params.array[k] for leg k"
+            )
         phi = np.asarray(phi, dtype=float)
         if phi.shape[-1] != self.n_params:
             raise DataError(f"a leg of {self.name} has {self.n_params} parameters, got {phi.shape[-1]}")
@@ -283,7 +288,11 @@ class KinematicModel:
         """End-effector poses from joint readings ``q`` (shape ``(N, n_legs)``).
 
         Uses the plugin's closed form when there is one (and ``closed_form``), otherwise Newton
-        on the stacked constraints from ``seed`` (default: the plugin's home pose).
+        on the stacked constraints from ``seed`` (default: the plugin's home pose). With more
+        legs than pose coordinates (redundant actuation) the stacked constraints are solved in
+        the least-squares sense (Gauss-Newton): for consistent readings that is the exact pose;
+        for inconsistent ones (commands of a mechanism whose geometry differs from the model)
+        it is the compromise pose minimising the constraint residuals.
 
         Raises
         ------
@@ -307,11 +316,6 @@ class KinematicModel:
                     indices=bad,
                 )
             return poses
-        if self.n_pose != self.n_legs:
-            raise NotImplementedError(
-                f"{self.name}: Newton forward kinematics needs as many legs as pose coordinates "
-                f"({self.n_legs} legs, {self.n_pose} coordinates)"
-            )
         if seed is None:
             if self.spec.home is None:
                 raise DataError(f"{self.name}: forward kinematics needs a seed pose (the plugin gives no home)")
@@ -330,24 +334,37 @@ class KinematicModel:
         return F, Fq, Fr
 
     def _newton_r(self, r, q, phis) -> np.ndarray:
+        square = self.n_legs == self.n_pose
         active = np.ones(r.shape[0], bool)
+        converged = np.zeros(r.shape[0], bool)
         for _ in range(self.newton_max_iter):
             idx = np.flatnonzero(active)
             if idx.size == 0:
                 break
             F, _, Fr = self._stacked(r[idx], q[idx], phis)
             try:
-                step = np.linalg.solve(Fr, F[..., None])[..., 0]
+                if square:
+                    step = np.linalg.solve(Fr, F[..., None])[..., 0]
+                else:  # Gauss-Newton: the normal equations of the stacked (over-determined) constraints
+                    FrT = np.swapaxes(Fr, 1, 2)
+                    step = np.linalg.solve(FrT @ Fr, (FrT @ F[..., None]))[..., 0]
             except np.linalg.LinAlgError:
                 step = np.stack([np.linalg.lstsq(a, b, rcond=None)[0] for a, b in zip(Fr, F)])
             r[idx] -= step
             small = np.linalg.norm(step, axis=1) <= 1e-14 * (1.0 + np.linalg.norm(r[idx], axis=1))
+            converged[idx[small]] = True
             active[idx[small | ~np.isfinite(step).all(axis=1)]] = False
-        F, _, _ = self._stacked(r, q, phis)
-        bad = np.flatnonzero(~(np.isfinite(r).all(axis=1) & (np.abs(F).max(axis=1) < 1e-9)))
+        ok = np.isfinite(r).all(axis=1)
+        if square:
+            F, _, _ = self._stacked(r, q, phis)
+            ok &= np.abs(F).max(axis=1) < 1e-9
+        else:  # a compromise pose leaves residuals: require a converged Gauss-Newton instead
+            ok &= converged
+        bad = np.flatnonzero(~ok)
         if bad.size:
+            what = "Newton" if square else "Gauss-Newton"
             raise ConvergenceError(
-                f"{self.name}: forward kinematics (Newton on the stacked leg constraints) did not "
+                f"{self.name}: forward kinematics ({what} on the stacked leg constraints) did not "
                 f"converge for joint readings row(s) {_describe_indices(bad)}; try another seed",
                 indices=bad,
             )

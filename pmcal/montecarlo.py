@@ -62,6 +62,22 @@ class StrategyStatistics:
         return self.errors.std(axis=0, ddof=1)
 
     @property
+    def error_mean(self) -> np.ndarray:
+        """Mean of the errors over trials (the bias), (n_legs, n_params)."""
+        return self.errors.mean(axis=0)
+
+    @property
+    def bias_z(self) -> np.ndarray:
+        """Mean error over its standard error ``std / sqrt(trials)``, (n_legs, n_params).
+
+        About standard normal for an unbiased estimator; a large ``|z|`` is a systematic error
+        (measurements inconsistent with the model, or a biased estimator at this noise level).
+        """
+        t = self.errors.shape[0]
+        with np.errstate(all="ignore"):
+            return self.error_mean / (self.error_std / np.sqrt(t))
+
+    @property
     def predicted_std(self) -> np.ndarray:
         """Median reported standard error over trials, (n_legs, n_params)."""
         return np.median(self.reported_std, axis=0)
@@ -92,6 +108,8 @@ class MonteCarloResult:
                     params.append({
                         "name": p,
                         "error_median": float(np.median(e)),
+                        "error_mean": float(st.error_mean[k, j]),
+                        "bias_z": float(st.bias_z[k, j]),
                         "error_std": float(st.error_std[k, j]),
                         "predicted_std": float(st.predicted_std[k, j]),
                         "crb": float(st.crb_std[k, j]),

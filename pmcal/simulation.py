@@ -58,6 +58,17 @@ class VirtualMechanism:
         Measurement noise; default the plugin's.
     command : ParameterSet, optional
         The parameters the controller commands with (default the nominal ones).
+
+    Notes
+    -----
+    As in the reference paper, the controller commands the joints from the nominal inverse
+    kinematics at each designed pose, the real mechanism reaches the pose its real forward
+    kinematics gives for those commands, and the measured pose and joint readings are these plus
+    Gaussian noise. With more legs than pose coordinates (redundant actuation, e.g. a cable robot)
+    the commands of a mechanism whose geometry differs from the model are inconsistent: the real
+    mechanism settles at the least-squares compromise pose, where every leg is taut, and each
+    encoder reads that leg's real inverse kinematics there (not the command). For a
+    non-redundant mechanism the two readings are the same.
     """
 
     def __init__(self, model: KinematicModel, real: ParameterSet | None = None,
@@ -68,9 +79,15 @@ class VirtualMechanism:
         self.command = command if command is not None else model.nominal
 
     def true_poses(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Commands at the designed poses and the poses the real mechanism reaches."""
+        """Joint readings at the designed poses and the poses the real mechanism reaches.
+
+        The readings are the commands, except with redundant actuation (see Notes).
+        """
         q = self.model.inverse(poses, self.command)
-        return q, self.model.forward(q, self.real, seed=poses)
+        true = self.model.forward(q, self.real, seed=poses)
+        if self.model.n_legs > self.model.n_pose:  # redundant: the readings are the taut legs' real IK
+            q = self.model.inverse(true, self.real)
+        return q, true
 
     def measure(self, poses: np.ndarray, leg: np.ndarray, seed) -> Measurements:
         """Simulated measurements at the designed poses, noise drawn from ``seed``."""

@@ -61,7 +61,10 @@ def check_spec(mechanism) -> None:
 
 
 def check_structure(mechanism) -> None:
-    """Legs identical in structure, one actuator each, mobility equal to the pose dimension."""
+    """Legs identical in structure, one actuator each, mobility equal to the pose dimension.
+
+    At least as many legs as pose coordinates (more: redundant actuation).
+    """
     model = _model(mechanism)
     try:
         check_symmetric(model.spec)
@@ -70,8 +73,9 @@ def check_structure(mechanism) -> None:
     if model.spec.leg.chain:
         m = mobility(model.spec)
         assert m == model.n_pose, f"{model.name}: mobility {m} != {model.n_pose} pose coordinates"
-    assert model.n_legs == model.n_pose, (
-        f"{model.name}: a symmetric mechanism has as many legs ({model.n_legs}) as pose coordinates ({model.n_pose})"
+    assert model.n_legs >= model.n_pose, (
+        f"{model.name}: needs at least one actuated leg per pose coordinate, has {model.n_legs} legs for "
+        f"{model.n_pose} pose coordinates"
     )
 
 

@@ -72,7 +72,8 @@ class Parameter(_Symbolic):
     symbol : sympy.Symbol
         The symbol used in the constraint; its name is the parameter's name (``l``, ``Ax``...).
     unit : str
-        SI unit (``"m"``, ``"rad"``) or ``"1"`` for a dimensionless quantity such as a gain.
+        SI unit (``"m"``, ``"rad"``), ``"1"`` for a dimensionless quantity such as a gear ratio, or
+        a ratio of SI units such as ``"m/rad"`` (a drum radius: cable length per drum angle).
     description : str
         One line saying what the parameter is.
     """

@@ -384,24 +384,28 @@ def maximal_inscribed_disc(
     span: tuple[float, float] = (0.0, 3.0),
     coarse: int = 21,
     directions: int = 180,
+    r_max: float = 3.0,
 ) -> DiscWorkspace:
     """The maximal inscribed workspace (MIW): the largest usable disc centred on an axis.
 
-    The centre moves along ``axis_point + s * axis_direction`` for ``s`` in ``span``; the
-    radius at each centre is :func:`inscribed_radius`. A coarse scan of ``coarse`` centres is
-    refined by golden-section search around the best.
+    The centre moves along ``axis_point + s * axis_direction`` for ``s`` in ``span`` (m); the
+    radius at each centre is :func:`inscribed_radius`, searched up to ``r_max`` (m). A coarse
+    scan of ``coarse`` centres is refined by golden-section search around the best.
 
     Raises
     ------
     WorkspaceError
-        When no centre on the axis is usable.
+        When no centre on the axis is usable, or when the disc reaches ``r_max``: the usability
+        test (reach, conditioning, assembly mode) does not bound the workspace, e.g. for a cable
+        robot whose limits (cable tension) pmcal does not model; give a fixed
+        :class:`DiscWorkspace` or :class:`BoxWorkspace` then.
     """
     p0 = np.asarray(axis_point, float)
     d = np.asarray(axis_direction, float)
     d = d / np.linalg.norm(d)
 
     def radius(s: float) -> float:
-        return inscribed_radius(model, params, p0 + s * d, margin, directions=directions)
+        return inscribed_radius(model, params, p0 + s * d, margin, directions=directions, r_max=r_max)
 
     ss = np.linspace(span[0], span[1], coarse)
     rs = np.array([radius(s) for s in ss])
@@ -428,4 +432,10 @@ def maximal_inscribed_disc(
     cands = [(rs[i], ss[i]), (f1, x1), (f2, x2)]
     r_best, s_best = max(cands)
     c = p0 + s_best * d
+    if r_best >= r_max * (1 - 1e-9):
+        raise WorkspaceError(
+            f"{model.name}: the inscribed disc centred at {c.tolist()} (m) reaches the search limit r_max = {r_max} m: "
+            f"nothing pmcal models (reach, conditioning margin {margin}, assembly mode) bounds the workspace there; "
+            "use a fixed pmcal.DiscWorkspace or pmcal.BoxWorkspace of the region your robot really uses"
+        )
     return DiscWorkspace((float(c[0]), float(c[1])), float(r_best), float(margin))

@@ -68,7 +68,24 @@ def test_compare_json(capsys):
         assert "rms_after" not in s
         for leg in s["legs"]:
             for p in leg["parameters"]:
-                assert {"name", "error_std", "predicted_std", "crb"} <= set(p)
+                assert {"name", "error_std", "predicted_std", "crb", "error_mean", "bias_z"} <= set(p)
+                assert p["bias_z"] == pytest.approx(p["error_mean"] / (p["error_std"] / np.sqrt(5)))
+
+
+def test_compare_flags_a_systematic_error(capsys, monkeypatch):
+    # a simulator whose joint readings carry a constant offset: every trial is biased alike
+    import pmcal.simulation as simulation
+
+    measure = simulation.VirtualMechanism.measure
+
+    def biased(self, poses, leg, seed):
+        m = measure(self, poses, leg, seed)
+        return type(m)(m.poses, m.joints + 1e-2, m.leg, m.source)
+
+    monkeypatch.setattr(simulation.VirtualMechanism, "measure", biased)
+    assert main(["compare", "planar-5r", "--trials", "20", "--no-evaluate", "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "WARNING: systematic errors (|bias z| > 5)" in out and "gamma" in out
 
 
 def test_compare_text_verdict(capsys):

@@ -61,7 +61,8 @@ def _common(p: argparse.ArgumentParser, *, strategy: bool) -> None:
                         "(mean predicted positioning error over the workspace); default O1")
     p.add_argument("--real-sigma", type=float, default=None, metavar="S",
                    help="draw fresh real parameters: nominal plus Gaussian disturbances of standard "
-                        "deviation S (m for lengths, rad for angles); default: the plugin's embedded real ones")
+                        "deviation S, the same S for every parameter in its own SI unit (m, rad, m/rad...); "
+                        "default: the plugin's embedded real ones")
     p.add_argument("--executor", choices=EXECUTORS, default="serial",
                    help="where tasks run: serial (default), a local process pool, or a Dask cluster; "
                         "the same seed gives the same numbers on every executor")
@@ -276,7 +277,8 @@ def format_summary(model: KinematicModel, results: dict[str, CalibrationResult],
                      + f"; identification rows {c['identification_rows']}; measured numbers {c['measurements']}")
         lines.append("")
     if not quiet:
-        lines.append("error = estimated - real; std = reported standard error. Units: m, rad, 1 (gains).")
+        lines.append("error = estimated - real; std = reported standard error. "
+                     "Units: SI, each parameter in its own (m, rad, 1, m/rad...; see `pmcal info`).")
     return "\n".join(lines).rstrip("\n")
 
 
@@ -358,13 +360,19 @@ def format_compare(mc) -> str:
             lines.append(f"  workspace RMS orientation error after calibration: median {r['median']:.3e} rad, "
                          f"p95 {r['p95']:.3e} rad")
         lines.append(f"    {'leg':6s} {'param':8s} {'error std':>10s} {'predicted':>10s} {'CRB':>10s} "
-                     f"{'std/pred':>9s} {'std/CRB':>8s}")
+                     f"{'std/pred':>9s} {'std/CRB':>8s} {'bias z':>7s}")
         for leg in e["legs"]:
             for p in leg["parameters"]:
                 lines.append(f"    {leg['leg']:6s} {p['name']:8s} {p['error_std']:10.3e} {p['predicted_std']:10.3e} "
-                             f"{p['crb']:10.3e} {p['std_over_predicted']:9.3f} {p['std_over_crb']:8.3f}")
+                             f"{p['crb']:10.3e} {p['std_over_predicted']:9.3f} {p['std_over_crb']:8.3f} "
+                             f"{p['bias_z']:7.2f}")
+        biased = [f"{leg['leg']}.{p['name']}" for leg in e["legs"] for p in leg["parameters"] if abs(p["bias_z"]) > 5]
+        if biased:
+            lines.append(f"  WARNING: systematic errors (|bias z| > 5): {', '.join(biased)}; the mean error is many "
+                         "standard errors from 0: measurements inconsistent with the model, or a biased estimator")
     lines.append("(error std: spread of estimated - real over the trials; predicted: median reported standard "
-                 "error; CRB: Cramer-Rao bound; SI units of each parameter)")
+                 "error; CRB: Cramer-Rao bound; bias z: mean error / (error std / sqrt(trials)), about N(0, 1) "
+                 "without bias; SI units of each parameter)")
     if len(strategies) == 2:
         a, b = strategies
         sa, sb = mc.statistics[a], mc.statistics[b]
@@ -410,7 +418,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
         _dump(mc.to_dict())
         return 0
     text = format_compare(mc)
-    print(text.splitlines()[-1] if args.quiet else text)
+    if args.quiet:  # the verdict, and any warning
+        text = "\n".join([s.strip() for s in text.splitlines() if s.lstrip().startswith("WARNING")] + [text.splitlines()[-1]])
+    print(text)
     return 0
 
 
