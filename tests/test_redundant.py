@@ -107,3 +107,9 @@ def test_fewer_legs_than_pose_coordinates_is_refused():
     spec = dataclasses.replace(SPEC, name="test-cable1", legs=SPEC.legs[:1])
     with pytest.raises(pmcal.SpecError, match="1 legs for 2 pose coordinates"):
         pmcal.build_model(spec)
+
+
+def test_an_unbounded_inscribed_disc_is_refused(model):
+    # reach and conditioning do not bound a cable robot's workspace (cable tension would)
+    with pytest.raises(pmcal.WorkspaceError, match="reaches the search limit r_max = 1.5 m"):
+        pmcal.maximal_inscribed_disc(model, model.nominal, 0.1, span=(-0.2, 0.2), coarse=3, directions=24, r_max=1.5)
