@@ -46,7 +46,8 @@ def bench_design(
 
     Returns
     -------
-    dict
+    list of dict
+        Two entries (against the batched-SVD and the Python-loop baselines), each with
         ``name``, ``baseline``, ``ratio`` (baseline time / fast time, both measured here with
         ``time.perf_counter``) and ``detail`` (both times, both final O1 values and whether the
         designs are equal).
@@ -63,17 +64,29 @@ def bench_design(
     t0 = time.perf_counter()
     naive = naive_exchange_design(pool, n_poses, **kwargs)
     t_naive = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    loop = naive_exchange_design(pool, n_poses, batched=False, **kwargs)
+    t_loop = time.perf_counter() - t0
 
     same = bool(np.array_equal(fast.indices, naive.indices))
-    detail = (
+    same_loop = bool(np.array_equal(fast.indices, loop.indices))
+    head = (
         f"pool {pool_size} x {n_params}, {n_poses} poses, {n_starts} start(s): "
         f"fast {t_fast:.4f} s (O1 = {fast.observability['O1']:.6g}, {fast.exchanges} exchanges), "
-        f"naive {t_naive:.4f} s (O1 = {naive.observability['O1']:.6g}, "
-        f"{naive.exchanges} exchanges); designs equal: {same}"
     )
-    return {
-        "name": "pose design: exchange with rank-one updates",
-        "baseline": "naive exchange, SVD per candidate",
-        "ratio": t_naive / t_fast,
-        "detail": detail,
-    }
+    return [
+        {
+            "name": "pose design: exchange with rank-one updates",
+            "baseline": "naive exchange, batched SVD of every candidate",
+            "ratio": t_naive / t_fast,
+            "detail": head + f"naive batched {t_naive:.4f} s (O1 = {naive.observability['O1']:.6g}, "
+            f"{naive.exchanges} exchanges); designs equal: {same}",
+        },
+        {
+            "name": "pose design: exchange with rank-one updates (whole design)",
+            "baseline": "naive exchange, SVD per candidate in a Python loop",
+            "ratio": t_loop / t_fast,
+            "detail": head + f"naive loop {t_loop:.4f} s (O1 = {loop.observability['O1']:.6g}, "
+            f"{loop.exchanges} exchanges); designs equal: {same_loop}",
+        },
+    ]

@@ -9,7 +9,7 @@ designs, parameter errors, kernel differences).
 Benchmarks
 ----------
 * pose design: :func:`pmcal._bench_design.bench_design` (whole Woodbury exchange against the
-  batched-SVD exchange), and one add-step of the exchange against a Python loop computing an
+  same exchange rescoring every candidate by SVD, batched in numpy and in a Python loop), and one add-step of the exchange against a Python loop computing an
   SVD per candidate;
 * identification: pmcal's per-leg Gauss-Newton (analytic Jacobians, divide and conquer) on the
   planar 5R against ``scipy.optimize.least_squares`` with a finite-difference Jacobian on the
@@ -382,5 +382,6 @@ def run_benchmarks(quick: bool = False, progress: bool = False) -> list[dict]:
     for label, job in jobs:
         if progress:
             print(f"pmcal bench: {label} ...", file=sys.stderr, flush=True)
-        results.append(job())
+        out = job()
+        results.extend(out if isinstance(out, list) else [out])
     return results

@@ -397,6 +397,18 @@ class _NaiveScorer:
         self._refresh(members)
 
 
+class _LoopScorer(_NaiveScorer):
+    """The naive baseline as a hand-written script does it: one SVD call per candidate."""
+
+    def add_values(self, cand: np.ndarray, members: np.ndarray) -> np.ndarray:
+        base = self.blocks[members]
+        out = np.empty(cand.size)
+        for j, c in enumerate(cand):
+            rows = np.concatenate([base, self.blocks[c][None]], axis=0)[None]
+            out[j] = _stack_value(self._stack(rows), self.kind, self.w)[0]
+        return out
+
+
 # --------------------------------------------------------------------------------------------
 # exchange driver
 # --------------------------------------------------------------------------------------------
@@ -518,7 +530,7 @@ def _singular_error(blocks: np.ndarray, rank: int, vt: np.ndarray, what: str):
     )
 
 
-def _exchange(pool, n_poses, criterion, n_starts, seed, prediction, max_iter, fixed, naive):
+def _exchange(pool, n_poses, criterion, n_starts, seed, prediction, max_iter, fixed, scorer_cls):
     blocks = _as_pool(pool)
     p, _, n = blocks.shape
     kind = _canonical(criterion)
@@ -535,7 +547,7 @@ def _exchange(pool, n_poses, criterion, n_starts, seed, prediction, max_iter, fi
     w_scaled = None if w is None else w / np.outer(d, d)
     mean_trace = float(np.sum(scaled**2) / p) * n_poses
     rng = np.random.default_rng(seed)
-    scorer = (_NaiveScorer if naive else _FastScorer)(scaled, kind, w_scaled)
+    scorer = scorer_cls(scaled, kind, w_scaled)
     best = None
     for _ in range(n_starts):
         start = np.concatenate([fixed, rng.choice(free, size=n_poses - fixed.size, replace=False)])
@@ -633,7 +645,7 @@ def exchange_design(
     divided by its RMS over the pool), which leaves both criteria's rankings unchanged but keeps
     ``M`` well conditioned when parameters have very different units.
     """
-    return _exchange(pool, n_poses, criterion, n_starts, seed, prediction, max_iter, fixed, False)
+    return _exchange(pool, n_poses, criterion, n_starts, seed, prediction, max_iter, fixed, _FastScorer)
 
 
 def naive_exchange_design(
@@ -646,15 +658,19 @@ def naive_exchange_design(
     prediction: Any = None,
     max_iter: int = 1000,
     fixed: Any = None,
+    batched: bool = True,
 ) -> DesignResult:
     """The exchange of :func:`exchange_design`, rescoring every candidate from scratch.
 
     Same starts (same random draws) and same add/drop rule, but each candidate's value is
     recomputed from the singular values of its whole stacked matrix (``log det M`` from the
     singular values, ``trace(W M^-1)`` from the SVD's ``V`` and ``s``). A baseline for
-    benchmarks and tests: with the same seed it reaches the same design.
+    benchmarks and tests: with the same seed it reaches the same design. ``batched=True`` (the
+    default) computes the candidates' SVDs in one batched numpy call; ``batched=False`` calls
+    the SVD once per candidate in a Python loop, as a hand-written script would.
     """
-    return _exchange(pool, n_poses, criterion, n_starts, seed, prediction, max_iter, fixed, True)
+    scorer = _NaiveScorer if batched else _LoopScorer
+    return _exchange(pool, n_poses, criterion, n_starts, seed, prediction, max_iter, fixed, scorer)
 
 
 exchange_design.__doc__ += _COMMON_DOC

@@ -29,6 +29,7 @@ def test_quick_entries(quick_results):
 def test_quick_checks_reported(quick_results):
     by = {r["name"]: r["detail"] for r in quick_results}
     assert "designs equal: True" in by["pose design: exchange with rank-one updates"]
+    assert "designs equal: True" in by["pose design: exchange with rank-one updates (whole design)"]
     assert "same candidate added: True" in by["pose design: one exchange add-step"]
     assert "equal to 1e-12: True" in by["framework overhead: identification_jacobian"]
 

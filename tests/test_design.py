@@ -169,10 +169,12 @@ def test_fast_and_naive_exchange_agree(criterion, b, seed):
     kw = dict(criterion=criterion, prediction=w, seed=seed, n_starts=3)
     fast = exchange_design(pool, 8, **kw)
     naive = naive_exchange_design(pool, 8, **kw)
-    np.testing.assert_array_equal(fast.indices, naive.indices)
-    assert fast.exchanges == naive.exchanges
-    assert fast.value == pytest.approx(naive.value, rel=1e-12)
-    np.testing.assert_allclose(fast.history, naive.history, rtol=1e-9)
+    loop = naive_exchange_design(pool, 8, batched=False, **kw)
+    for other in (naive, loop):
+        np.testing.assert_array_equal(fast.indices, other.indices)
+        assert fast.exchanges == other.exchanges
+        assert fast.value == pytest.approx(other.value, rel=1e-12)
+        np.testing.assert_allclose(fast.history, other.history, rtol=1e-9)
 
 
 def test_block_diagonal_traditional_stack_matches_flat_rows():
@@ -382,9 +384,10 @@ def test_zero_column_is_unidentifiable(small_pool, design):
 
 
 def test_bench_design_quick():
-    out = bench_design(quick=True)
-    assert set(out) == {"name", "baseline", "ratio", "detail"}
-    assert out["name"] == "pose design: exchange with rank-one updates"
-    assert out["baseline"] == "naive exchange, SVD per candidate"
-    assert np.isfinite(out["ratio"]) and out["ratio"] > 0
-    assert "designs equal: True" in out["detail"]
+    entries = bench_design(quick=True)
+    assert [e["baseline"] for e in entries] == [
+        "naive exchange, batched SVD of every candidate", "naive exchange, SVD per candidate in a Python loop"]
+    for out in entries:
+        assert set(out) == {"name", "baseline", "ratio", "detail"}
+        assert np.isfinite(out["ratio"]) and out["ratio"] > 0
+        assert "designs equal: True" in out["detail"]
