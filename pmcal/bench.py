@@ -9,8 +9,8 @@ designs, parameter errors, kernel differences).
 Benchmarks
 ----------
 * pose design: :func:`pmcal._bench_design.bench_design` (whole Woodbury exchange against the
-  same exchange rescoring every candidate by SVD, batched in numpy and in a Python loop), and one add-step of the exchange against a Python loop computing an
-  SVD per candidate;
+  same exchange rescoring every candidate by SVD, batched in numpy and in a Python loop), and
+  one add-step of the exchange against a Python loop computing an SVD per candidate;
 * identification: pmcal's per-leg Gauss-Newton (analytic Jacobians, divide and conquer) on the
   planar 5R against ``scipy.optimize.least_squares`` with a finite-difference Jacobian on the
   stacked 12-parameter problem written by hand in numpy;

@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 
+from pmcal import build_model
 from pmcal.cli import main
 from pmcal.io import read_measurements, read_parameters, write_measurements, write_parameters
 
@@ -195,3 +196,22 @@ def test_evaluate_plots(tmp_path, capsys, csv_path):
         assert "matplotlib is not installed" in captured.err
     else:
         assert (plots / "expected_error.png").stat().st_size > 0
+
+
+def test_simulate_writes_measurements_that_identify_reads(capsys, tmp_path):
+    meas = tmp_path / "sim.csv"
+    assert main(["simulate", "planar-5r", "--strategy", "divide-and-conquer", "--json",
+                 "--write-measurements", str(meas)]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["measurements_file"] == str(meas)
+    estimated = [p["estimated"] for leg in doc["strategies"]["divide-and-conquer"]["legs"] for p in leg["parameters"]]
+    out = tmp_path / "cal.json"
+    assert main(["identify", "planar-5r", str(meas), "-o", str(out)]) == 0
+    params, _ = read_parameters(out, build_model("planar-5r"))
+    assert np.abs(params.array.ravel() - np.array(estimated)).max() <= 1e-12
+
+
+def test_simulate_write_measurements_needs_one_strategy(capsys, tmp_path):
+    _fails(capsys, ["simulate", "planar-5r", "--write-measurements", str(tmp_path / "m.csv")],
+           "--write-measurements", "--strategy divide-and-conquer")
+    assert not (tmp_path / "m.csv").exists()

@@ -87,6 +87,9 @@ def register(sub) -> None:
                    help="least-squares solver (default: gauss-newton)")
     p.add_argument("--plots", type=Path, default=None, metavar="DIR",
                    help="write figures (parameter errors, error maps) to DIR (needs matplotlib)")
+    p.add_argument("--write-measurements", type=Path, default=None, metavar="MEAS.csv",
+                   help="write the simulated measurements (poses in m/rad, joint readings in their SI unit) as a "
+                        "measurement CSV that `pmcal identify` reads; needs a single --strategy")
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser(
@@ -321,6 +324,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     noise = _noise(model, args.noise)
     real, real_info = _real(model, args.real_sigma, args.seed)
     strategies = list(STRATEGIES) if args.strategy == "both" else [args.strategy]
+    if args.write_measurements is not None and len(strategies) != 1:
+        raise DataError("--write-measurements writes one strategy's measurements: add --strategy "
+                        f"{' or --strategy '.join(STRATEGIES)}")
     with make_executor(args.executor, workers=args.workers, scheduler=args.scheduler) as executor:
         results = run_simulation(model, strategies, poses_per_leg=args.poses_per_leg, seed=args.seed, noise=noise,
                                  real=real, margin=args.margin, weighted=args.weighted, pooled=args.pooled,
@@ -330,14 +336,23 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         if not _have_matplotlib():
             raise DataError("--plots needs matplotlib: pip install 'pmcal[plot]'")
         figures = _plots(model, results, args.plots)
+    if args.write_measurements is not None:
+        from ..io import write_measurements
+
+        res = results[strategies[0]]
+        write_measurements(args.write_measurements, model, res.measurements,
+                           comment=f"simulated by pmcal simulate {model.name}: strategy {strategies[0]}, seed {args.seed}, "
+                                   f"real parameters {real_info.get('source', 'embedded')}")
     if args.json:
         doc = _simulation_doc(model, results, args.seed, noise, real_info, args.margin)
         if args.plots is not None:
             doc["figures"] = figures
+        if args.write_measurements is not None:
+            doc["measurements_file"] = str(args.write_measurements)
         _dump(doc)
         return 0
     print(format_summary(model, results, quiet=args.quiet))
-    for f in figures:
+    for f in [*figures, *([str(args.write_measurements)] if args.write_measurements is not None else [])]:
         print(f"wrote {f}")
     return 0
 
