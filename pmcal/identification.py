@@ -266,8 +266,8 @@ def identify(
     Parameters
     ----------
     model : KinematicModel
-    legs : sequence of int or str
-        The legs identified together.
+    legs : int, str or sequence of them
+        The leg, or the legs identified together.
     poses : array_like, shape (N, m)
         Measured poses (SI units).
     joints : array_like, shape (N, len(legs))
@@ -296,9 +296,19 @@ def identify(
     """
     if method not in METHODS:
         raise DataError(f"unknown identification method {method!r}; choose one of {list(METHODS)}")
+    if isinstance(legs, (int, str, np.integer)):  # one leg
+        legs = [legs]
     legs = [model.leg_index(k) for k in legs]
     poses = np.asarray(poses, float)
-    joints = np.asarray(joints, float).reshape(poses.shape[0], len(legs))
+    if poses.ndim != 2 or poses.shape[1] != model.n_pose:
+        raise DataError(f"poses must have shape (N, {model.n_pose}) {list(model.pose_names)}, got {poses.shape}")
+    joints = np.asarray(joints, float)
+    if joints.size != poses.shape[0] * len(legs):
+        raise DataError(
+            f"joint readings must have shape ({poses.shape[0]}, {len(legs)}): one per pose and identified leg, "
+            f"got {joints.shape}"
+        )
+    joints = joints.reshape(poses.shape[0], len(legs))
     x0 = np.asarray(initial, float).reshape(-1)
     n = model.n_params
     if x0.size != n * len(legs):

@@ -134,6 +134,20 @@ def test_too_few_poses_is_refused(model5r):
         CalibrationProtocol(model5r, poses_per_leg=4)
 
 
+def test_identify_one_leg_by_name_or_index_and_bad_shapes(model5r):
+    src = VirtualMechanism(model5r, noise=NO_NOISE)
+    poses = model5r.workspace().sample(18, np.random.default_rng(4))
+    m = src.measure(poses, np.zeros(18, int), 0)
+    real = model5r.default_real.array[1]
+    for leg in (1, "2", [1]):
+        res = identify(model5r, leg, m.poses, m.joints[:, 1], model5r.nominal.array[1])
+        assert np.abs(res.x - real).max() < 1e-10
+    with pytest.raises(pmcal.DataError, match=r"joint readings must have shape \(18, 1\)"):
+        identify(model5r, 1, m.poses, m.joints, model5r.nominal.array[1])
+    with pytest.raises(pmcal.DataError, match=r"poses must have shape \(N, 2\)"):
+        identify(model5r, 1, m.poses[:, :1], m.joints[:, 1], model5r.nominal.array[1])
+
+
 def test_estimator_shape(model5r):
     est = LegIdentifier(model5r, "1")
     with pytest.raises(pmcal.NotFittedError, match="fit"):
