@@ -234,7 +234,8 @@ class CalibrationReport:
             i = self.indices[leg]
             params = [
                 {"name": name, "nominal": float(self.nominal.array[k, j]),
-                 "estimated": float(self.parameters.array[k, j]), "std": float(std[k, j])}
+                 "estimated": float(self.parameters.array[k, j]), "std": float(std[k, j]),
+                 **({"fixed": True} if name in res.fixed else {})}
                 for j, name in enumerate(self.parameters.names)
             ]
             resid = res.residuals[:, i]

@@ -525,8 +525,8 @@ def _singular_error(blocks: np.ndarray, rank: int, vt: np.ndarray, what: str):
     return IdentifiabilityError(
         f"the best {what} from {p} candidates has rank {rank} < n = {n} parameters: the "
         f"parameter combination(s) along columns {involved.tolist()} are unobservable "
-        f"(the whole pool has rank {pool_rank}); add candidates that excite them or fix "
-        "those parameters"
+        f"(the whole pool has rank {pool_rank}); add candidates that excite them, reparametrise, "
+        "or hold those parameters fixed (pmcal.KinematicModel.with_fixed)"
     )
 
 

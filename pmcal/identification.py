@@ -69,7 +69,8 @@ class IdentifiabilityReport:
         head = f"rank {self.rank} of {self.n_parameters}, condition {self.condition:.3g}"
         if not self.weak_directions:
             return head
-        return head + "; unidentifiable or nearly dependent combinations: " + "; ".join(self.weak_directions)
+        return (head + "; unidentifiable or nearly dependent combinations (directions along which the "
+                "measurements do not change): " + "; ".join(self.weak_directions))
 
     def as_dict(self) -> dict:
         """JSON-ready form."""
@@ -166,6 +167,9 @@ class IdentificationResult:
         Shape of the stacked identification matrix (rows, parameters).
     method : str
     weighted : bool
+    fixed : tuple of str
+        Parameter names (without the leg) held at their starting values: not identified, zero
+        variance (:meth:`pmcal.KinematicModel.with_fixed`).
     """
 
     legs: tuple[str, ...]
@@ -189,6 +193,7 @@ class IdentificationResult:
     method: str
     weighted: bool
     C: np.ndarray = field(repr=False, default=None)
+    fixed: tuple[str, ...] = ()
 
     def leg_values(self, i: int) -> np.ndarray:
         """Identified parameters of the ``i``-th identified leg."""
@@ -199,6 +204,17 @@ class IdentificationResult:
 def _noise_vectors(model: KinematicModel, noise: NoiseModel) -> tuple[np.ndarray, float]:
     sp = np.broadcast_to(np.asarray(noise.pose, float), (model.n_pose,)).astype(float)
     return sp, float(noise.joint)
+
+
+def _embed(a: np.ndarray, free: np.ndarray, size: int) -> np.ndarray:
+    """A vector or matrix over the free parameters, placed among ``size`` (zeros elsewhere; NaN off a corr)."""
+    if a.ndim == 1:
+        out = np.zeros(size)
+        out[free] = a
+        return out
+    out = np.zeros((size, size))
+    out[np.ix_(free, free)] = a
+    return out
 
 
 class _Problem:
@@ -330,18 +346,26 @@ def identify(
             f"got joint sigma {sq}: state the noise, or use ordinary least squares"
         )
     prob = _Problem(model, legs, poses, joints, noise, weighted)
-    names = tuple(f"{model.legs[k]}.{p}" for k in legs for p in model.parameter_names)
+    all_names = tuple(f"{model.legs[k]}.{p}" for k in legs for p in model.parameter_names)
+    # fixed parameters (model.fixed) keep their initial values: the unknowns z are the free entries of x
+    free = np.flatnonzero(np.tile(model.free, len(legs)))
+    names = tuple(all_names[i] for i in free)
 
-    def linear_system(x):
-        e, C, S = prob.evaluate(x)
-        A = prob.stacked(C)
+    def full(z):
+        x = x0.copy()
+        x[free] = z
+        return x
+
+    def linear_system(z):
+        e, C, S = prob.evaluate(full(z))
+        A = prob.stacked(C)[:, :, free]
         if weighted:
             W = prob.whitener(S)
-            return np.einsum("nij,nj->ni", W, e).reshape(-1), np.einsum("nij,njk->nik", W, A).reshape(-1, x.size), (e, C, S, A)
-        return e.reshape(-1), A.reshape(-1, x.size), (e, C, S, A)
+            return np.einsum("nij,nj->ni", W, e).reshape(-1), np.einsum("nij,njk->nik", W, A).reshape(-1, z.size), (e, C, S, A)
+        return e.reshape(-1), A.reshape(-1, z.size), (e, C, S, A)
 
     # refuse an unobservable design before iterating
-    _, A0, _ = linear_system(x0)
+    _, A0, _ = linear_system(x0[free])
     report = identifiability(A0, names, cond_limit=cond_limit)
     if not report.identifiable:
         raise IdentifiabilityError(
@@ -350,7 +374,7 @@ def identify(
             report=report,
         )
 
-    x = x0.copy()
+    x = x0[free].copy()
     status, success, it = "maximum number of iterations reached", False, 0
     if method == "gauss-newton":
         for it in range(1, max_iter + 1):  # noqa: B007 (the count is reported)
@@ -403,9 +427,13 @@ def identify(
     dof = max(N * L - x.size, 1)
     chi2 = float("nan") if noiseless else float((white**2).sum() / dof)
     outliers = np.flatnonzero(np.abs(white).max(axis=1) > 4.0)
+    regressor_shape = (N * L, x.size)
+    if free.size < x0.size:  # back to every parameter: fixed ones have no variance
+        cov, crb, std, corr = (_embed(a, free, x0.size) for a in (cov, crb, std, corr))
+    x = full(x)
     return IdentificationResult(
         legs=tuple(model.legs[k] for k in legs),
-        parameter_names=names,
+        parameter_names=all_names,
         x=x,
         x0=x0,
         cov=cov,
@@ -421,10 +449,11 @@ def identify(
         outliers=outliers,
         identifiability=report,
         n_poses=N,
-        regressor_shape=(N * L, x.size),
+        regressor_shape=regressor_shape,
         method=method,
         weighted=weighted,
         C=C,
+        fixed=tuple(model.fixed),
     )
 
 
@@ -548,16 +577,17 @@ def identify_batch(
     x = np.tile(np.asarray(initial, float).reshape(n), (T, 1))
     active = np.ones(T, bool)
     iterations = np.zeros(T, int)
+    free = np.flatnonzero(model.free)  # fixed parameters keep their initial values
 
     def system(x):
         q, C, G = model.leg_jacobians(k, flat, np.repeat(x, N, axis=0))
         e = joints - q.reshape(T, N)
-        C = C.reshape(T, N, n)
+        C = C.reshape(T, N, n)[:, :, free]
         S = sq**2 + np.einsum("tnm,m->tn", G.reshape(T, N, m) ** 2, sp**2)
         return e, C, S
 
     e, C, S = system(x)
-    report = identifiability(C[0], [f"{model.legs[k]}.{p}" for p in model.parameter_names], cond_limit=cond_limit)
+    report = identifiability(C[0], [f"{model.legs[k]}.{model.parameter_names[j]}" for j in free], cond_limit=cond_limit)
     if not report.identifiable:
         raise IdentifiabilityError(f"{model.name}, leg {model.legs[k]}: {report}", report=report)
     for it in range(1, max_iter + 1):
@@ -565,7 +595,7 @@ def identify_batch(
         Q, R = np.linalg.qr(C * w[..., None])
         step = np.linalg.solve(R, np.einsum("tnp,tn->tp", Q, e * w)[..., None])[..., 0]
         step[~active] = 0.0
-        x = x + step
+        x[:, free] += step
         iterations[active] = it
         active &= ~(np.linalg.norm(step, axis=1) <= xtol * (1.0 + np.linalg.norm(x, axis=1)))
         if not active.any():
@@ -581,6 +611,11 @@ def identify_batch(
     else:
         H = np.linalg.inv(np.einsum("tnp,tnq->tpq", C, C))
         cov = H @ np.einsum("tnp,tn,tnq->tpq", C, S, C) @ H
+    if free.size < n:  # back to every parameter: fixed ones have no variance
+        cov_f, crb_f = cov, crb
+        cov, crb = np.zeros((T, n, n)), np.zeros((T, n, n))
+        cov[:, free[:, None], free[None, :]] = cov_f
+        crb[:, free[:, None], free[None, :]] = crb_f
     std = np.sqrt(np.einsum("tpp->tp", cov))
     return {"x": x, "std": std, "crb": crb, "cov": cov, "iterations": iterations, "success": ~active}
 
@@ -623,10 +658,16 @@ def predicted_covariance(
     k = model.leg_index(leg)
     phi = model.nominal.array[k] if params is None else np.asarray(params, float)
     _, C, G = model.leg_jacobians(k, poses, phi)
+    free = np.flatnonzero(model.free)
+    C = C[:, free]
     sp, sq = _noise_vectors(model, noise or model.spec.noise)
     S = sq**2 + (G**2 * sp**2).sum(axis=1)
     crb = np.linalg.inv(C.T @ (C / S[:, None]))
     if weighted:
-        return crb, crb
-    H = np.linalg.inv(C.T @ C)
-    return H @ (C.T @ (C * S[:, None])) @ H, crb
+        cov = crb
+    else:
+        H = np.linalg.inv(C.T @ C)
+        cov = H @ (C.T @ (C * S[:, None])) @ H
+    if free.size < model.n_params:  # fixed parameters: no variance
+        cov, crb = _embed(cov, free, model.n_params), _embed(crb, free, model.n_params)
+    return cov, crb

@@ -105,6 +105,9 @@ class KinematicModel:
         self.n_legs = len(self.legs)
         self.n_pose = len(self.pose_names)
         self.n_params = len(self.parameter_names)
+        #: Parameters held at their nominal values in identification and design (the spec's
+        #: ``Parameter(fixed=True)`` ones, or those of :meth:`with_fixed`).
+        self.fixed: tuple[str, ...] = tuple(p.name for p in spec.leg.parameters if getattr(p, "fixed", False))
         self.compiled: CompiledLeg = compile_leg(spec)
         self.nominal = ParameterSet.from_mapping(
             self.legs, self.parameter_names, {d.name: d.nominal for d in spec.legs}
@@ -157,10 +160,44 @@ class KinematicModel:
         other._workspaces = {}
         return other
 
+    @property
+    def free(self) -> np.ndarray:
+        """Boolean mask ``(n_params,)`` of the parameters identified (not :attr:`fixed`)."""
+        return np.array([name not in self.fixed for name in self.parameter_names])
+
+    def with_fixed(self, names) -> KinematicModel:
+        """A model of the same mechanism whose parameters ``names`` are held at their nominal values.
+
+        Fixed parameters are not identified (in every leg): identification and pose design work
+        on the free ones, and the fixed ones keep their starting values and report no variance.
+        Use it for quantities known better than a calibration could tell (a measured link length,
+        a leg's angle around the base), or to remove an unobservable combination the
+        identifiability report names. ``names`` replaces the spec's own fixed set; pass ``()``
+        to identify everything.
+
+        Raises
+        ------
+        DataError
+            On an unknown parameter name, or if every parameter would be fixed.
+        """
+        names = tuple(dict.fromkeys(str(n) for n in names))
+        unknown = [n for n in names if n not in self.parameter_names]
+        if unknown:
+            raise DataError(f"{self.name}: cannot fix {unknown}: the parameters of a leg are {list(self.parameter_names)}")
+        if len(names) == self.n_params:
+            raise DataError(f"{self.name}: fixing every parameter {list(names)} leaves nothing to identify")
+        if names == self.fixed:
+            return self
+        other = object.__new__(type(self))
+        other.__dict__.update(self.__dict__)
+        other.fixed = names
+        return other
+
     def __reduce__(self):
         # Lambdified functions do not pickle: ship the spec (or just the name of a registered
-        # mechanism) and rebuild in the worker, keeping the nominal set and computed workspaces.
-        return (_restore_model, (self.spec, self.nominal, dict(self._workspaces)))
+        # mechanism) and rebuild in the worker, keeping the nominal set, the fixed parameters and
+        # the computed workspaces.
+        return (_restore_model, (self.spec, self.nominal, dict(self._workspaces), self.fixed))
 
     # -- helpers -------------------------------------------------------------------------------
     def _args(self, poses: np.ndarray, phi) -> tuple[list, list]:
@@ -518,7 +555,7 @@ _MODELS: dict[int, tuple[MechanismSpec, KinematicModel]] = {}
 _RESTORED: dict[str, KinematicModel] = {}
 
 
-def _restore_model(spec: MechanismSpec, nominal: ParameterSet, workspaces: dict) -> KinematicModel:
+def _restore_model(spec: MechanismSpec, nominal: ParameterSet, workspaces: dict, fixed=None) -> KinematicModel:
     """Unpickle a model: one rebuild per mechanism and process."""
     try:
         registered = get_mechanism(spec.name)
@@ -531,6 +568,8 @@ def _restore_model(spec: MechanismSpec, nominal: ParameterSet, workspaces: dict)
         if base is None or base.spec != spec:
             base = _RESTORED[spec.name] = KinematicModel(spec)
     model = base.with_nominal(nominal)
+    if fixed is not None:
+        model = model.with_fixed(fixed)
     for margin, ws in workspaces.items():
         model._workspaces.setdefault(margin, ws)
     return model

@@ -94,6 +94,7 @@ class MonteCarloResult:
     parameter_names: tuple[str, ...]
     legs: tuple[str, ...]
     settings: dict = field(default_factory=dict)
+    fixed: tuple[str, ...] = ()
 
     def to_dict(self) -> dict:
         """JSON-ready summary."""
@@ -105,6 +106,9 @@ class MonteCarloResult:
                 params = []
                 for j, p in enumerate(self.parameter_names):
                     e = st.errors[:, k, j]
+                    if p in self.fixed:  # held at its nominal value: the error is the nominal's, no spread
+                        params.append({"name": p, "fixed": True, "error_mean": float(st.error_mean[k, j])})
+                        continue
                     params.append({
                         "name": p,
                         "error_median": float(np.median(e)),
@@ -318,4 +322,5 @@ def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
     settings = {"poses_per_leg": poses_per_leg, "weighted": weighted, "pooled": pooled, "criterion": criterion,
                 "method": method, "noise": {"pose": noise.pose, "joint": noise.joint}, "real_sigma": real_sigma,
                 "grid_points": 0 if grid is None else int(len(grid))}
-    return MonteCarloResult(model.name, trials, seed, out, model.parameter_names, model.legs, settings)
+    return MonteCarloResult(model.name, trials, seed, out, model.parameter_names, model.legs, settings,
+                            tuple(model.fixed))

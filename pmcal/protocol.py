@@ -24,8 +24,8 @@ import numpy as np
 
 from .design import DesignResult, exchange_design, observability_indices
 from .evaluation import accuracy, prediction_matrix
-from .exceptions import DataError
-from .identification import IdentificationResult, identify
+from .exceptions import DataError, IdentifiabilityError
+from .identification import IdentificationResult, identifiability, identify
 from .measurements import COMMON, Measurements, MeasurementSource
 from .model import KinematicModel
 from .parameters import ParameterSet
@@ -151,6 +151,8 @@ class CalibrationResult:
                 entry["estimated"] = float(lo.estimate[j])
                 entry["std"] = float(lo.std[j])
                 entry["crb"] = float(lo.crb_std[j])
+                if name in lo.identification.fixed:
+                    entry["fixed"] = True
                 params.append(entry)
             ident = lo.identification
             legs.append({
@@ -269,26 +271,47 @@ class CalibrationProtocol:
         return prediction_matrix(self.model, self.model.nominal, grid, leg)
 
     def _leg_pool(self, pool: np.ndarray, k: int) -> np.ndarray:
-        return self.model.identification_jacobian(k, pool, self.model.nominal.array[k])[:, None, :]
+        """The free columns of leg ``k``'s identification Jacobian over the pool, (P, 1, n_free)."""
+        C = self.model.identification_jacobian(k, pool, self.model.nominal.array[k])
+        return C[:, None, self.model.free]
 
     def _stacked_pool(self, pool: np.ndarray) -> np.ndarray:
-        L, n = self.model.n_legs, self.model.n_params
+        L, n = self.model.n_legs, int(self.model.free.sum())
         blocks = np.zeros((pool.shape[0], L, L * n))
         for k in range(L):
             blocks[:, k, k * n : (k + 1) * n] = self._leg_pool(pool, k)[:, 0, :]
         return blocks
 
+    def _free_prediction(self, leg: int | None) -> np.ndarray | None:
+        W = self._prediction(leg)
+        if W is None or self.model.free.all():
+            return W
+        free = np.flatnonzero(np.tile(self.model.free, 1 if leg is not None else self.model.n_legs))
+        return W[np.ix_(free, free)]
+
+    def _design(self, blocks: np.ndarray, n_poses: int, seed, leg: int | None) -> DesignResult:
+        try:
+            return exchange_design(blocks, n_poses, criterion=self.criterion, n_starts=self.n_starts, seed=seed,
+                                   prediction=self._free_prediction(leg))
+        except IdentifiabilityError as exc:
+            m = self.model
+            legs = [leg] if leg is not None else range(m.n_legs)
+            names = [f"{m.legs[k]}.{p}" for k in legs for p, f in zip(m.parameter_names, m.free) if f]
+            report = identifiability(blocks.reshape(-1, blocks.shape[2]), names)
+            where = f"leg {m.legs[leg]}" if leg is not None else "the stacked legs"
+            raise IdentifiabilityError(
+                f"{m.name}, {where}: {exc}. Over the whole candidate pool: {report}", report=report
+            ) from exc
+
     def design_leg(self, pool: np.ndarray, k: int) -> tuple[np.ndarray, DesignResult]:
         """Divide and conquer: the ``poses_per_leg`` poses designed for leg ``k``."""
-        res = exchange_design(self._leg_pool(pool, k), self.poses_per_leg, criterion=self.criterion,
-                              n_starts=self.n_starts, seed=_stream(self.seed, 2, k), prediction=self._prediction(k))
+        res = self._design(self._leg_pool(pool, k), self.poses_per_leg, _stream(self.seed, 2, k), k)
         return pool[res.indices], res
 
     def design_common(self, pool: np.ndarray) -> tuple[np.ndarray, DesignResult]:
         """Traditional: ``poses_per_leg * n_legs`` common poses for the stacked matrix."""
-        res = exchange_design(self._stacked_pool(pool), self.poses_per_leg * self.model.n_legs,
-                              criterion=self.criterion, n_starts=self.n_starts,
-                              seed=_stream(self.seed, 2, 10_000), prediction=self._prediction(None))
+        res = self._design(self._stacked_pool(pool), self.poses_per_leg * self.model.n_legs,
+                           _stream(self.seed, 2, 10_000), None)
         return pool[res.indices], res
 
     def design(self) -> dict[str, np.ndarray]:
@@ -417,7 +440,7 @@ class CalibrationProtocol:
             ident = results["identify:all"]
             final = results["update:all"]
             for k, leg in enumerate(model.legs):
-                obs = observability_indices(ident.C[:, k, :])
+                obs = observability_indices(ident.C[:, k, :][:, model.free])
                 legs.append(LegOutcome(leg, poses, obs, ident, k))
             cost = {"regressor": [[L * n, L * n]], "inversion_cost": (L * n) ** 3,
                     "identification_rows": int(ident.regressor_shape[0])}
@@ -428,7 +451,7 @@ class CalibrationProtocol:
             for leg in model.legs:
                 poses, _ = results[f"design:{leg}"]
                 ident = results[f"identify:{leg}"]
-                legs.append(LegOutcome(leg, poses, observability_indices(ident.C[:, 0, :]), ident, 0))
+                legs.append(LegOutcome(leg, poses, observability_indices(ident.C[:, 0, :][:, model.free]), ident, 0))
                 parts.append(results[f"measure:{leg}"])
             final = results[f"update:{model.legs[-1]}"]
             measured = Measurements.concatenate(parts)

@@ -76,7 +76,13 @@ class Parameter(_Symbolic):
         a ratio of SI units such as ``"m/rad"`` (a drum radius: cable length per drum angle).
     description : str
         One line saying what the parameter is.
+    fixed : bool
+        A known per-leg constant rather than an unknown (a leg's angle around the base): held at
+        its nominal value in identification and design. Users can change the set with
+        :meth:`pmcal.KinematicModel.with_fixed` or ``--fix``.
     """
+
+    fixed: bool = False
 
 
 @dataclass(frozen=True)
@@ -108,7 +114,10 @@ class Joint:
     name : str
         Label of the joint (``"A"``).
     kind : str
-        ``"R"`` revolute, ``"P"`` prismatic, ``"U"`` universal, ``"S"`` spherical.
+        ``"R"`` revolute, ``"P"`` prismatic, ``"C"`` cylindrical, ``"U"`` universal,
+        ``"S"`` spherical. The chain is a serial path: a closed sub-loop such as a Delta
+        robot's parallelogram forearm is entered as the joints with the same freedoms (a
+        parallelogram between two revolute pairs moves like ``U``-``U``), for the mobility count.
     actuated : bool
         Whether this joint carries the leg's actuator.
     """

@@ -22,6 +22,7 @@ from ..io import read_measurements, read_parameters, write_parameters, write_pla
 from ..model import build_model
 from ..protocol import CRITERIA, STRATEGIES
 from ..types import NoiseModel
+from ._model_args import add_mechanism_arguments, model_from
 
 _UNITS = "All quantities are SI units: lengths in metres (m), angles in radians (rad)."
 
@@ -35,7 +36,7 @@ def register(sub) -> None:
                     "coordinates and q<leg> holding the nominal joint commands, to be filled in with the "
                     "measured values. " + _UNITS,
     )
-    p.add_argument("mechanism", help="registered mechanism name (see `pmcal list`)")
+    add_mechanism_arguments(p)
     p.add_argument("--poses-per-leg", type=int, default=18, metavar="N",
                    help="poses per leg (traditional: N * legs common poses); default 18")
     p.add_argument("--strategy", choices=STRATEGIES, default="divide-and-conquer", help="default divide-and-conquer")
@@ -53,7 +54,7 @@ def register(sub) -> None:
         help="identify the parameters from a measurement CSV; write a calibrated parameter JSON (SI units)",
         description="Identify every leg's parameters from measured poses and joint readings. " + _UNITS,
     )
-    p.add_argument("mechanism", help="registered mechanism name (see `pmcal list`)")
+    add_mechanism_arguments(p)
     p.add_argument("measurements", help="measurement CSV (columns leg, pose coordinates, q<leg>; SI units)")
     p.add_argument("--strategy", choices=STRATEGIES, default="divide-and-conquer", help="default divide-and-conquer")
     p.add_argument("--weighted", action="store_true", help="errors-in-variables weighted least squares")
@@ -76,7 +77,7 @@ def register(sub) -> None:
         description="Evaluate a calibrated parameter file: the positioning error its covariance predicts "
                     "over the usable workspace, and the joint-space residuals of held-out measurements. " + _UNITS,
     )
-    p.add_argument("mechanism", help="registered mechanism name (see `pmcal list`)")
+    add_mechanism_arguments(p, fix=False)
     p.add_argument("--params", required=True, metavar="CALIBRATED.json", help="parameter JSON file")
     p.add_argument("--measurements", metavar="HELD-OUT.csv", help="held-out measurement CSV (SI units)")
     p.add_argument("--margin", type=float, default=None, metavar="M",
@@ -93,7 +94,7 @@ def _nominal(model, path):
 
 def cmd_design(args: argparse.Namespace) -> int:
     """Design a plan and write it."""
-    model = build_model(args.mechanism)
+    model = model_from(args)
     nominal = _nominal(model, args.nominal)
     poses, legs, commands = design_plan(model, strategy=args.strategy, poses_per_leg=args.poses_per_leg,
                                         criterion=args.criterion, seed=args.seed, nominal=nominal, margin=args.margin)
@@ -119,7 +120,7 @@ def _noise(model, args) -> NoiseModel | None:
 
 def cmd_identify(args: argparse.Namespace) -> int:
     """Identify from a measurement file and write the calibrated parameter file."""
-    model = build_model(args.mechanism)
+    model = model_from(args)
     nominal = _nominal(model, args.nominal)
     meas = read_measurements(args.measurements, model)
     report = identify_measurements(model, meas, strategy=args.strategy, weighted=args.weighted, pooled=args.pooled,
@@ -142,7 +143,8 @@ def cmd_identify(args: argparse.Namespace) -> int:
             print(f"leg {leg['leg']}: {leg['poses']} poses, {state} in {leg['iterations']} iterations, "
                   f"residual rms {leg['residual_rms']:.3g}, chi2/dof {leg['chi2_dof']:.3g}")
             for p in leg["parameters"]:
-                print(f"  {p['name']:8s} nominal {p['nominal']:12.6g}  estimated {p['estimated']:12.8g}  std {p['std']:.2g}")
+                std = "fixed" if p.get("fixed") else f"std {p['std']:.2g}"
+                print(f"  {p['name']:8s} nominal {p['nominal']:12.6g}  estimated {p['estimated']:12.8g}  {std}")
         print(f"wrote {args.output}")
     return 0 if report.success else 1
 

@@ -8,6 +8,7 @@ import json
 from ..model import build_model
 from ..registry import get_registry
 from ..structure import mobility
+from ._model_args import add_mechanism_arguments
 
 
 def register(sub) -> None:
@@ -20,7 +21,7 @@ def register(sub) -> None:
         help="describe a mechanism: legs, parameters (SI units), pose coordinates, workspace, modes",
         description="Describe a mechanism. Lengths in metres, angles in radians.",
     )
-    p.add_argument("mechanism", help="registered mechanism name (see `pmcal list`)")
+    add_mechanism_arguments(p, fix=False)
     p.add_argument("--margin", type=float, default=None, help="conditioning margin of the usable workspace")
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.set_defaults(func=cmd_info)

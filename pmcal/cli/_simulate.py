@@ -24,6 +24,7 @@ from ..parameters import ParameterSet
 from ..protocol import CRITERIA, STRATEGIES, CalibrationProtocol, CalibrationResult
 from ..simulation import VirtualMechanism, disturbed_parameters
 from ..types import NoiseModel
+from ._model_args import add_mechanism_arguments, model_from
 
 __all__ = ["register", "cmd_simulate", "cmd_compare", "cmd_demo", "run_simulation", "format_summary",
            "format_compare"]
@@ -37,7 +38,7 @@ _SI = "All quantities are SI: metres (m) and radians (rad)."
 
 # -- argument parsing --------------------------------------------------------------------------
 def _common(p: argparse.ArgumentParser, *, strategy: bool) -> None:
-    p.add_argument("mechanism", help="registered mechanism name (see `pmcal list`)")
+    add_mechanism_arguments(p)
     if strategy:
         p.add_argument("--strategy", choices=[*STRATEGIES, "both"], default="both",
                        help="calibration strategy to run (default: both)")
@@ -263,8 +264,9 @@ def format_summary(model: KinematicModel, results: dict[str, CalibrationResult],
                 real = p.get("real")
                 real_s = f"{real:13.7g}" if real is not None else f"{'-':>13s}"
                 err_s = f"{p['estimated'] - real:10.2e}" if real is not None else f"{'-':>10s}"
+                std_s = f"{'fixed':>10s}" if p.get("fixed") else f"{p['std']:10.2e}"
                 lines.append(f"    {label:12s} {p['nominal']:13.7g} {real_s} {p['estimated']:13.7g} "
-                             f"{p['std']:10.2e} {err_s}")
+                             f"{std_s} {err_s}")
         if acc:
             lines.append(f"  accuracy over the usable workspace ({acc['points']} points), position error:")
             lines.append(f"    before: RMS {acc['rms_before']:.3e} m, max {acc['max_before']:.3e} m")
@@ -319,7 +321,7 @@ def _have_matplotlib() -> bool:
 # -- commands ----------------------------------------------------------------------------------
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Calibrate a virtual mechanism and print the summary (or JSON)."""
-    model = build_model(args.mechanism)
+    model = model_from(args)
     _check_counts(model, args.poses_per_leg)
     noise = _noise(model, args.noise)
     real, real_info = _real(model, args.real_sigma, args.seed)
@@ -378,10 +380,14 @@ def format_compare(mc) -> str:
                      f"{'std/pred':>9s} {'std/CRB':>8s} {'bias z':>7s}")
         for leg in e["legs"]:
             for p in leg["parameters"]:
+                if p.get("fixed"):
+                    lines.append(f"    {leg['leg']:6s} {p['name']:8s} fixed at its nominal value (error {p['error_mean']:.3e})")
+                    continue
                 lines.append(f"    {leg['leg']:6s} {p['name']:8s} {p['error_std']:10.3e} {p['predicted_std']:10.3e} "
                              f"{p['crb']:10.3e} {p['std_over_predicted']:9.3f} {p['std_over_crb']:8.3f} "
                              f"{p['bias_z']:7.2f}")
-        biased = [f"{leg['leg']}.{p['name']}" for leg in e["legs"] for p in leg["parameters"] if abs(p["bias_z"]) > 5]
+        biased = [f"{leg['leg']}.{p['name']}" for leg in e["legs"] for p in leg["parameters"]
+                  if not p.get("fixed") and abs(p["bias_z"]) > 5]
         if biased:
             lines.append(f"  WARNING: systematic errors (|bias z| > 5): {', '.join(biased)}; the mean error is many "
                          "standard errors from 0: measurements inconsistent with the model, or a biased estimator")
@@ -401,7 +407,8 @@ def format_compare(mc) -> str:
                 mlo, mhi = min(ma, mb), max(ma, mb)
                 verdict.append(f"{lo} had the lower median workspace RMS after calibration "
                                f"({mlo:.3e} m against {mhi:.3e} m for {hi}, a factor {mhi / mlo:.2f})")
-        stda, stdb = sa.error_std.ravel(), sb.error_std.ravel()
+        free = np.tile(~np.isin(mc.parameter_names, mc.fixed), len(mc.legs))
+        stda, stdb = sa.error_std.ravel()[free], sb.error_std.ravel()[free]
         total = stda.size
         na, nb = int((stda < stdb).sum()), int((stdb < stda).sum())
         verdict.append(f"{a} had the lower parameter error std on {na} of the {total} parameters and "
@@ -414,7 +421,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     """Monte Carlo comparison of the strategies."""
     from ..montecarlo import monte_carlo
 
-    model = build_model(args.mechanism)
+    model = model_from(args)
     _check_counts(model, args.poses_per_leg)
     if args.trials < 2:
         raise DataError(f"--trials must be at least 2 to estimate a spread, got {args.trials}")
