@@ -1,0 +1,117 @@
+"""
+A mechanism with orientation: a planar 3-RPR and its box workspace
+==================================================================
+
+The platform of a planar **3-RPR** has a pose ``(x, y, phi)``: three telescopic legs join base
+pivots ``A_k`` to platform pivots ``B_k``, whose coordinates ``(bx, by)`` are given in the
+platform frame. Compared with the 2-RPR of :doc:`plot_write_a_plugin`, three things change (see
+the :doc:`plugin guide </plugin_guide>`): the usable workspace is a box of positions *and*
+angles (:class:`pmcal.BoxWorkspace`), the conditioning index needs a characteristic length to
+compare metres with radians, and the noise is stated per pose coordinate.
+"""
+
+import matplotlib.pyplot as plt
+import numpy as np
+import sympy
+
+import pmcal
+import pmcal.testing
+from pmcal import Coordinate, IKBranch, Joint, LegData, LegTemplate, MechanismSpec, NoiseModel, Parameter
+
+x, y, phi, q = sympy.symbols("x y phi q", real=True)
+Ax, Ay, bx, by, rho0 = sympy.symbols("Ax Ay bx by rho0", real=True)
+Bx = x + sympy.cos(phi) * bx - sympy.sin(phi) * by  # platform pivot in the base frame
+By = y + sympy.sin(phi) * bx + sympy.cos(phi) * by
+
+LEG = LegTemplate(
+    joint=Coordinate(q, "m", "extension read by the leg's linear encoder: length rho0 + q"),
+    parameters=(
+        Parameter(Ax, "m", "x of the base pivot A, base frame"),
+        Parameter(Ay, "m", "y of the base pivot A, base frame"),
+        Parameter(bx, "m", "x of the platform pivot B, platform frame"),
+        Parameter(by, "m", "y of the platform pivot B, platform frame"),
+        Parameter(rho0, "m", "leg length at zero extension"),
+    ),
+    constraint=(Bx - Ax) ** 2 + (By - Ay) ** 2 - (rho0 + q) ** 2,
+    ik_branches=(IKBranch("positive length", solution=sympy.sqrt((Bx - Ax) ** 2 + (By - Ay) ** 2) - rho0),),
+    chain=(Joint("A", "R"), Joint("slider", "P", actuated=True), Joint("B", "R")),
+)
+
+
+def legs():
+    """Base pivots on a 0.5 m circle, platform pivots on a 0.1 m circle; "real" ones a few mm off."""
+    rng = np.random.default_rng(2)
+    out = []
+    for k, a in enumerate(np.deg2rad([90.0, 210.0, 330.0])):
+        c, s = np.cos(a), np.sin(a)
+        nominal = {"Ax": 0.5 * c, "Ay": 0.5 * s, "bx": 0.1 * c, "by": 0.1 * s, "rho0": 0.3}
+        real = {name: v + float(rng.normal(0.0, 2e-3)) for name, v in nominal.items()}
+        out.append(LegData(str(k + 1), nominal, real))
+    return tuple(out)
+
+
+def workspace(model, margin):
+    """x, y within 0.1 m of the centre, the platform turned by 0.4 to 1.0 rad (see below why)."""
+    return pmcal.BoxWorkspace(model, lower=(-0.1, -0.1, 0.4), upper=(0.1, 0.1, 1.0), margin=margin)
+
+
+SPEC = MechanismSpec(
+    name="planar-3rpr",
+    description="Planar 3-RPR: three telescopic legs, pose (x, y, phi) of the platform.",
+    pose=(Coordinate(x, "m", "platform x"), Coordinate(y, "m", "platform y"),
+          Coordinate(phi, "rad", "platform orientation")),
+    leg=LEG,
+    legs=legs(),
+    working_mode="positive length",
+    assembly_mode="that of home (platform turned counter-clockwise)",
+    workspace=workspace,
+    home=(0.0, 0.0, 0.7),
+    default_margin=0.3,
+    noise=NoiseModel(pose=(1e-5, 1e-5, 1e-4), joint=1e-5),  # 10 um, 10 um, 0.1 mrad; 10 um
+    characteristic_length=0.1,  # the platform radius: angles count as the arc a pivot sweeps
+)
+
+# %%
+# The compliance kit, and where the singularities are
+# ---------------------------------------------------
+# The base and platform triangles are similar. When they are aligned (``phi = 0``) the three leg
+# lines meet in one point for *every* position: a type II singularity across the whole plane.
+# The conditioning index along ``phi`` at the centre shows it, and why the box starts at 0.4 rad.
+
+pmcal.testing.check_mechanism(SPEC)
+model = pmcal.build_model(SPEC)
+ws = model.workspace()
+print(ws.describe())
+
+angles = np.linspace(-1.2, 1.2, 241)
+for xy, label in (((0.0, 0.0), "x = y = 0"), ((0.08, -0.05), "x = 0.08, y = -0.05 m")):
+    poses = np.column_stack([np.full_like(angles, xy[0]), np.full_like(angles, xy[1]), angles])
+    plt.plot(angles, model.conditioning(poses, model.nominal), label=label)
+plt.axhline(ws.margin, color="k", ls=":", label=f"margin {ws.margin}")
+plt.axvspan(0.4, 1.0, color="g", alpha=0.15, label="workspace box")
+plt.xlabel("phi [rad]")
+plt.ylabel("conditioning index")
+plt.legend()
+plt.title("planar 3-RPR: conditioning along the platform angle")
+
+# %%
+# Calibrate it
+# ------------
+# Five parameters per leg, fifteen poses each. Every parameter is observable because the angle
+# varies over the workspace; at one fixed angle the base pivot and the rotated platform pivot
+# could not be told apart, and identification would be refused naming that combination.
+
+result = pmcal.CalibrationProtocol(model, poses_per_leg=15, seed=0).run(pmcal.VirtualMechanism(model))
+acc = result.accuracy
+print(f"workspace RMS position error: {acc['rms_before']:.3e} m -> {acc['rms_after']:.3e} m")
+errors = result.parameters.array - model.default_real.array
+print("largest parameter error after calibration:", f"{np.abs(errors).max():.2e} m")
+poses = np.vstack([lo.poses for lo in result.legs])
+fig, ax = plt.subplots()
+ax.scatter(poses[:, 0], poses[:, 1], c=poses[:, 2], cmap="viridis", s=18)
+ax.set_xlabel("x [m]")
+ax.set_ylabel("y [m]")
+ax.set_aspect("equal")
+ax.set_title("designed poses, coloured by phi [rad]")
+fig.colorbar(ax.collections[0], ax=ax, label="phi [rad]")
+plt.show()
