@@ -59,6 +59,8 @@ def describe(name: str, margin: float | None = None) -> dict:
             entry = {"name": p.name, "unit": p.unit, "nominal": float(model.nominal.array[k, j]), "description": p.description}
             if model.default_real is not None:
                 entry["real"] = float(model.default_real.array[k, j])
+            if p.name in model.fixed:
+                entry["fixed"] = True
             params.append(entry)
         legs.append({"leg": leg, "parameters": params})
     return {
@@ -100,5 +102,6 @@ def cmd_info(args: argparse.Namespace) -> int:
         print(f"  leg {leg['leg']}:")
         for p in leg["parameters"]:
             real = f"  real {p['real']:.6g}" if "real" in p else ""
-            print(f"    {p['name']:8s} nominal {p['nominal']:10.6g} [{p['unit']}]{real}  {p['description']}")
+            fixed = "  (fixed: not identified)" if p.get("fixed") else ""
+            print(f"    {p['name']:8s} nominal {p['nominal']:10.6g} [{p['unit']}]{real}  {p['description']}{fixed}")
     return 0
