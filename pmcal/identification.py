@@ -207,7 +207,7 @@ def _noise_vectors(model: KinematicModel, noise: NoiseModel) -> tuple[np.ndarray
 
 
 def _embed(a: np.ndarray, free: np.ndarray, size: int) -> np.ndarray:
-    """A vector or matrix over the free parameters, placed among ``size`` (zeros elsewhere; NaN off a corr)."""
+    """A vector or matrix over the free parameters, placed among ``size`` (zeros for the fixed ones)."""
     if a.ndim == 1:
         out = np.zeros(size)
         out[free] = a
