@@ -207,13 +207,12 @@ def _noise_vectors(model: KinematicModel, noise: NoiseModel) -> tuple[np.ndarray
 
 
 def _embed(a: np.ndarray, free: np.ndarray, size: int) -> np.ndarray:
-    """A vector or matrix over the free parameters, placed among ``size`` (zeros for the fixed ones)."""
-    if a.ndim == 1:
-        out = np.zeros(size)
-        out[free] = a
-        return out
-    out = np.zeros((size, size))
-    out[np.ix_(free, free)] = a
+    """A stack ``(..., n_free, n_free)`` of matrices over the free parameters, placed among ``size``.
+
+    Rows and columns of the fixed parameters are zero.
+    """
+    out = np.zeros((*a.shape[:-2], size, size))
+    out[..., free[:, None], free[None, :]] = a
     return out
 
 
@@ -429,7 +428,8 @@ def identify(
     outliers = np.flatnonzero(np.abs(white).max(axis=1) > 4.0)
     regressor_shape = (N * L, x.size)
     if free.size < x0.size:  # back to every parameter: fixed ones have no variance
-        cov, crb, std, corr = (_embed(a, free, x0.size) for a in (cov, crb, std, corr))
+        cov, crb, corr = (_embed(a, free, x0.size) for a in (cov, crb, corr))
+        std = np.sqrt(np.diag(cov))
     x = full(x)
     return IdentificationResult(
         legs=tuple(model.legs[k] for k in legs),
@@ -612,10 +612,7 @@ def identify_batch(
         H = np.linalg.inv(np.einsum("tnp,tnq->tpq", C, C))
         cov = H @ np.einsum("tnp,tn,tnq->tpq", C, S, C) @ H
     if free.size < n:  # back to every parameter: fixed ones have no variance
-        cov_f, crb_f = cov, crb
-        cov, crb = np.zeros((T, n, n)), np.zeros((T, n, n))
-        cov[:, free[:, None], free[None, :]] = cov_f
-        crb[:, free[:, None], free[None, :]] = crb_f
+        cov, crb = _embed(cov, free, n), _embed(crb, free, n)
     std = np.sqrt(np.einsum("tpp->tp", cov))
     return {"x": x, "std": std, "crb": crb, "cov": cov, "iterations": iterations, "success": ~active}
 

@@ -41,12 +41,13 @@ class LegDerivatives:
     f_r: np.ndarray
 
 
-def _as_poses(poses, m: int) -> np.ndarray:
+def _as_poses(poses, m: int, names=None) -> np.ndarray:
     arr = np.asarray(poses, dtype=float)
     if arr.ndim == 1:
         arr = arr[None, :]
     if arr.ndim != 2 or arr.shape[1] != m:
-        raise DataError(f"poses must have shape (N, {m}), got {np.shape(poses)}")
+        coords = f" {list(names)}" if names is not None else ""
+        raise DataError(f"poses must have shape (N, {m}){coords}, got {np.shape(poses)}")
     return arr
 
 

@@ -180,14 +180,15 @@ def check_workspace(mechanism, n: int = 500) -> None:
     assert ws.contains(a).all(), f"{model.name}: the workspace's own samples are not all contained"
     assert model.reachable(a, model.nominal).all(), f"{model.name}: some workspace samples are unreachable"
     margin = float(getattr(ws, "margin", 0.0))
-    cond = model.conditioning(a, model.nominal)
+    measures = model.singularity(a, model.nominal)
+    cond = measures["conditioning"]
     bad = np.flatnonzero(cond < margin * (1.0 - 1e-6))
     assert bad.size == 0, (
         f"{model.name}: {bad.size} of {n} workspace samples are less well conditioned than the workspace's "
         f"margin {margin:g} (lowest index {cond.min():.3g} at pose {a[int(np.argmin(cond))].tolist()}); "
         "restrict contains()/sample() to usable poses, e.g. with pmcal.BoxWorkspace"
     )
-    signs = model.singularity(a, model.nominal)["type2_sign"]
+    signs = measures["type2_sign"]
     assert np.all(signs == signs[0]), (
         f"{model.name}: the workspace samples span {np.unique(signs).size} assembly modes (sign of det df/dr), "
         f"e.g. poses {a[0].tolist()} and {a[int(np.argmax(signs != signs[0]))].tolist()}; a usable workspace "

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from scipy.stats import qmc
 
-from .exceptions import DataError, WorkspaceError
+from .exceptions import WorkspaceError
 
 if TYPE_CHECKING:  # pragma: no cover
     from .model import KinematicModel
@@ -204,12 +204,9 @@ class BoxWorkspace(Workspace):
 
     # -- the predicate ---------------------------------------------------------------------------
     def _as_poses(self, poses) -> np.ndarray:
-        p = np.asarray(poses, dtype=float)
-        if p.ndim == 1:
-            p = p[None, :]
-        if p.ndim != 2 or p.shape[1] != len(self.pose_names):
-            raise DataError(f"poses must have shape (N, {len(self.pose_names)}) {list(self.pose_names)}, got {np.shape(poses)}")
-        return p
+        from .model import _as_poses
+
+        return _as_poses(poses, len(self.pose_names), self.pose_names)
 
     def _assembly_sign(self, pose: np.ndarray) -> float | None:
         """Assembly-mode label of ``pose`` (the sign of ``det df/dr``; None if not square)."""

@@ -345,6 +345,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         write_measurements(args.write_measurements, model, res.measurements,
                            comment=f"simulated by pmcal simulate {model.name}: strategy {strategies[0]}, seed {args.seed}, "
                                    f"real parameters {real_info.get('source', 'embedded')}")
+        written = [*figures, str(args.write_measurements)]
+    else:
+        written = figures
     if args.json:
         doc = _simulation_doc(model, results, args.seed, noise, real_info, args.margin)
         if args.plots is not None:
@@ -354,7 +357,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         _dump(doc)
         return 0
     print(format_summary(model, results, quiet=args.quiet))
-    for f in [*figures, *([str(args.write_measurements)] if args.write_measurements is not None else [])]:
+    for f in written:
         print(f"wrote {f}")
     return 0
 
