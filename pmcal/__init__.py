@@ -6,7 +6,28 @@ All quantities are SI (metres, radians).
 
 from __future__ import annotations
 
-from .calibrate import (
+from ._design import DesignResult, exchange_design, exhaustive_design, naive_exchange_design, observability_indices
+from ._evaluation import accuracy, error_sensitivity, positioning_errors, predicted_errors, prediction_matrix
+from ._identify import (
+    IdentifiabilityReport,
+    IdentificationResult,
+    LegIdentifier,
+    identifiability,
+    identify,
+    identify_batch,
+    predicted_covariance,
+)
+from ._io import read_measurements, read_parameters, write_measurements, write_parameters, write_plan
+from ._measurements import COMMON, Measurements, MeasurementSource
+from ._model import KinematicModel, LegDerivatives, build_model
+from ._montecarlo import MonteCarloResult, StrategyStatistics, monte_carlo
+from ._parameters import ParameterSet
+from ._pipeline import CalibrationProtocol, CalibrationResult, LegOutcome, SerialExecutor
+from ._registry import PluginFailure, PluginInfo, Registry, get_mechanism, get_registry, list_mechanisms
+from ._simulation import VirtualMechanism, disturbed_parameters
+from ._structure import mechanism_graph, mobility
+from ._types import Coordinate, IKBranch, Joint, LegData, LegTemplate, MechanismSpec, NoiseModel, Parameter
+from ._workflow import (
     CalibrationReport,
     design_plan,
     evaluate_parameters,
@@ -14,8 +35,7 @@ from .calibrate import (
     predicted_error_map,
     validate_measurements,
 )
-from .design import DesignResult, exchange_design, exhaustive_design, naive_exchange_design, observability_indices
-from .evaluation import accuracy, error_sensitivity, positioning_errors, predicted_errors, prediction_matrix
+from ._workspace import BoxWorkspace, DiscWorkspace, Workspace, inscribed_radius, maximal_inscribed_disc
 from .exceptions import (
     ConvergenceError,
     DataError,
@@ -35,27 +55,7 @@ from .exceptions import (
     UnreachablePoseError,
     WorkspaceError,
 )
-from .identification import (
-    IdentifiabilityReport,
-    IdentificationResult,
-    LegIdentifier,
-    identifiability,
-    identify,
-    identify_batch,
-    predicted_covariance,
-)
-from .io import read_measurements, read_parameters, write_measurements, write_parameters, write_plan
-from .measurements import COMMON, Measurements, MeasurementSource
-from .model import KinematicModel, LegDerivatives, build_model
-from .montecarlo import MonteCarloResult, StrategyStatistics, monte_carlo
-from .parameters import ParameterSet
 from .plugin import hookimpl, hookspec
-from .protocol import CalibrationProtocol, CalibrationResult, LegOutcome, SerialExecutor
-from .registry import PluginFailure, PluginInfo, Registry, get_mechanism, get_registry, list_mechanisms
-from .simulation import VirtualMechanism, disturbed_parameters
-from .structure import mechanism_graph, mobility
-from .types import Coordinate, IKBranch, Joint, LegData, LegTemplate, MechanismSpec, NoiseModel, Parameter
-from .workspace import BoxWorkspace, DiscWorkspace, Workspace, inscribed_radius, maximal_inscribed_disc
 
 __version__ = "0.1.0"
 

@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 
-from .design import exchange_design, naive_exchange_design
+from ._design import exchange_design, naive_exchange_design
 
 __all__ = ["bench_design"]
 
@@ -29,7 +29,7 @@ def _structured_pool(pool_size: int, n_params: int, seed: int) -> np.ndarray:
 def bench_design(
     pool_size: int = 3000, n_params: int = 6, n_poses: int = 18, seed: int = 0, quick: bool = False
 ) -> dict:
-    """Time :func:`~pmcal.design.exchange_design` against the naive rescoring baseline.
+    """Time :func:`~pmcal._design.exchange_design` against the naive rescoring baseline.
 
     Parameters
     ----------

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 import sympy
 
-from .types import MechanismSpec
+from ._types import MechanismSpec
 
 
 @dataclass(frozen=True)

@@ -6,8 +6,8 @@ import math
 
 import sympy
 
+from ._types import MechanismSpec
 from .exceptions import SpecError
-from .types import MechanismSpec
 
 
 def _free_names(expr) -> set[str]:

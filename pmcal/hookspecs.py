@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from ._types import MechanismSpec
 from .plugin import hookspec
-from .types import MechanismSpec
 
 
 @hookspec

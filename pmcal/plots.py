@@ -20,9 +20,9 @@ import numpy as np
 from .exceptions import DataError
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .model import KinematicModel
-    from .montecarlo import MonteCarloResult
-    from .protocol import CalibrationResult
+    from ._model import KinematicModel
+    from ._montecarlo import MonteCarloResult
+    from ._pipeline import CalibrationResult
 
 __all__ = ["plot_parameter_errors", "plot_error_map", "plot_monte_carlo"]
 
@@ -119,7 +119,7 @@ def plot_parameter_errors(results: Mapping[str, CalibrationResult], path) -> Pat
 
 
 def _param_units(result: CalibrationResult) -> list[str]:
-    from .model import build_model
+    from ._model import build_model
 
     try:
         return [p.unit for p in build_model(result.mechanism).spec.leg.parameters]
@@ -150,7 +150,7 @@ def plot_error_map(model: KinematicModel, result: CalibrationResult, path, n: in
     -------
     Path
     """
-    from .evaluation import position_columns, positioning_errors
+    from ._evaluation import position_columns, positioning_errors
 
     if result.real is None:
         raise DataError("an error map needs the real parameters (a simulation)")

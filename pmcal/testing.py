@@ -24,10 +24,10 @@ from collections.abc import Callable, Iterable
 import numpy as np
 import sympy
 
+from ._model import KinematicModel, build_model
+from ._structure import check_symmetric, mobility
+from ._types import MechanismSpec
 from ._validate import validate_spec
-from .model import KinematicModel, build_model
-from .structure import check_symmetric, mobility
-from .types import MechanismSpec
 
 __all__ = [
     "check_mechanism",
@@ -202,7 +202,7 @@ def check_workspace(mechanism, n: int = 500) -> None:
 
 def check_zero_noise_identification(mechanism, tol: float = 1e-9) -> None:
     """Without noise, identifying every leg from designed poses recovers the real parameters."""
-    from .simulation import zero_noise_recovery_error
+    from ._simulation import zero_noise_recovery_error
 
     model = _model(mechanism)
     err = zero_noise_recovery_error(model)
@@ -236,7 +236,7 @@ def parametrize_with_checks(mechanisms: Iterable[str | MechanismSpec] | None = N
     """
     import pytest
 
-    from .registry import get_registry
+    from ._registry import get_registry
 
     mechs = list(mechanisms) if mechanisms is not None else get_registry().names()
     params, ids = [], []

@@ -5,9 +5,9 @@ from __future__ import annotations
 import pytest
 
 import pmcal
-from pmcal.io import write_measurements
-from pmcal.protocol import CalibrationProtocol
-from pmcal.simulation import VirtualMechanism
+from pmcal._io import write_measurements
+from pmcal._pipeline import CalibrationProtocol
+from pmcal._simulation import VirtualMechanism
 
 
 @pytest.fixture(scope="session")

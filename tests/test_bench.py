@@ -8,7 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from pmcal import bench, build_model
+from pmcal import _bench as bench
+from pmcal import build_model
 
 
 @pytest.fixture(scope="module")
@@ -46,7 +47,7 @@ def test_hand_kernels_equal_pmcal():
 
 
 def test_cable_array_jacobian():
-    from pmcal.model import KinematicModel
+    from pmcal._model import KinematicModel
 
     model = KinematicModel(bench.cable_array_spec(7))
     poses = model.workspace().sample(5, np.random.default_rng(0))

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from pmcal import build_model
+from pmcal._io import read_measurements, read_parameters, write_measurements, write_parameters
 from pmcal.cli import main
-from pmcal.io import read_measurements, read_parameters, write_measurements, write_parameters
 
 
 def _header_line(path) -> int:

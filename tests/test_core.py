@@ -12,7 +12,7 @@ import pytest
 import sympy
 
 import pmcal
-from pmcal.registry import Registry
+from pmcal._registry import Registry
 from pmcal.testing import parametrize_with_checks
 
 
@@ -208,7 +208,7 @@ def test_structure_graph_and_mobility(model5r):
     g = pmcal.mechanism_graph(model5r.spec)
     assert g.number_of_edges() == 6 and sum(d["actuated"] for *_, d in g.edges(data=True)) == 2
     assert pmcal.mobility(model5r.spec) == 2
-    pmcal.structure.check_symmetric(model5r.spec)
+    pmcal._structure.check_symmetric(model5r.spec)
 
 
 def test_nominal_and_real_table_2(model5r):

@@ -1,4 +1,4 @@
-"""Tests of pmcal.design: observability indices and exchange pose design."""
+"""Tests of pmcal._design: observability indices and exchange pose design."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from pmcal._bench_design import _structured_pool, bench_design
-from pmcal.design import (
+from pmcal._design import (
     DesignResult,
     _logdet_update,
     _trace_update,

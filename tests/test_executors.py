@@ -8,8 +8,8 @@ import pickle
 import pytest
 
 import pmcal
+from pmcal._executors import make_executor
 from pmcal.cli import main
-from pmcal.executors import make_executor
 
 
 def _runs(model, executor):

@@ -12,11 +12,11 @@ import sympy
 
 import pmcal
 from pmcal import Coordinate, IKBranch, Joint, LegData, LegTemplate, MechanismSpec, NoiseModel, Parameter
+from pmcal._identify import identify, identify_batch, predicted_covariance
+from pmcal._parameters import ParameterSet
+from pmcal._pipeline import STRATEGIES, CalibrationProtocol
+from pmcal._simulation import VirtualMechanism
 from pmcal.cli import main
-from pmcal.identification import identify, identify_batch, predicted_covariance
-from pmcal.parameters import ParameterSet
-from pmcal.protocol import STRATEGIES, CalibrationProtocol
-from pmcal.simulation import VirtualMechanism
 
 NO_NOISE = NoiseModel(pose=0.0, joint=0.0)
 

@@ -12,7 +12,7 @@ import pytest
 import sympy
 
 import pmcal
-from pmcal.structure import check_symmetric
+from pmcal._structure import check_symmetric
 
 try:
     import pmcal_gough as G

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import pmcal
+from pmcal._types import NoiseModel
 from pmcal.cli import main
-from pmcal.types import NoiseModel
 
 
 @pytest.fixture(scope="module")

@@ -7,7 +7,10 @@ import json
 import numpy as np
 import pytest
 
-from pmcal.calibrate import design_plan, identify_measurements
+from pmcal._io import read_measurements, read_parameters, write_parameters, write_plan
+from pmcal._measurements import Measurements
+from pmcal._parameters import ParameterSet
+from pmcal._workflow import design_plan, identify_measurements
 from pmcal.exceptions import (
     DataError,
     IdentifiabilityError,
@@ -16,9 +19,6 @@ from pmcal.exceptions import (
     UnreachablePoseError,
     WorkspaceError,
 )
-from pmcal.io import read_measurements, read_parameters, write_parameters, write_plan
-from pmcal.measurements import Measurements
-from pmcal.parameters import ParameterSet
 
 
 def _r(v) -> str:

@@ -16,12 +16,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..calibrate import design_plan, evaluate_parameters, identify_measurements, predicted_error_map
+from .._io import read_measurements, read_parameters, write_parameters, write_plan
+from .._model import build_model
+from .._pipeline import CRITERIA, STRATEGIES
+from .._types import NoiseModel
+from .._workflow import design_plan, evaluate_parameters, identify_measurements, predicted_error_map
 from ..exceptions import DataError
-from ..io import read_measurements, read_parameters, write_parameters, write_plan
-from ..model import build_model
-from ..protocol import CRITERIA, STRATEGIES
-from ..types import NoiseModel
 from ._model_args import add_mechanism_arguments, model_from
 
 _UNITS = "All quantities are SI units: lengths in metres (m), angles in radians (rad)."

@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 import json
 
-from ..model import build_model
-from ..registry import get_registry
-from ..structure import mobility
+from .._model import build_model
+from .._registry import get_registry
+from .._structure import mobility
 from ._model_args import add_mechanism_arguments
 
 

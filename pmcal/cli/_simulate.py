@@ -17,13 +17,13 @@ from typing import Any
 
 import numpy as np
 
+from .._executors import EXECUTORS, make_executor
+from .._model import KinematicModel, build_model
+from .._parameters import ParameterSet
+from .._pipeline import CRITERIA, STRATEGIES, CalibrationProtocol, CalibrationResult
+from .._simulation import VirtualMechanism, disturbed_parameters
+from .._types import NoiseModel
 from ..exceptions import DataError
-from ..executors import EXECUTORS, make_executor
-from ..model import KinematicModel, build_model
-from ..parameters import ParameterSet
-from ..protocol import CRITERIA, STRATEGIES, CalibrationProtocol, CalibrationResult
-from ..simulation import VirtualMechanism, disturbed_parameters
-from ..types import NoiseModel
 from ._model_args import add_mechanism_arguments, model_from
 
 __all__ = ["register", "cmd_simulate", "cmd_compare", "cmd_demo", "run_simulation", "format_summary",
@@ -197,7 +197,7 @@ def run_simulation(model: KinematicModel, strategies: list[str], *, poses_per_le
     model : KinematicModel
     strategies : list of str
     poses_per_leg, seed, margin, weighted, criterion, method
-        As in :class:`~pmcal.protocol.CalibrationProtocol`.
+        As in :class:`~pmcal._pipeline.CalibrationProtocol`.
     noise : NoiseModel, optional
         True measurement noise (m, rad); default the mechanism's. It is also the stated noise
         (weights, covariances), except when it is zero: then the mechanism's is stated.
@@ -339,7 +339,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             raise DataError("--plots needs matplotlib: pip install 'pmcal[plot]'")
         figures = _plots(model, results, args.plots)
     if args.write_measurements is not None:
-        from ..io import write_measurements
+        from .._io import write_measurements
 
         res = results[strategies[0]]
         write_measurements(args.write_measurements, model, res.measurements,
@@ -422,7 +422,7 @@ def format_compare(mc) -> str:
 
 def cmd_compare(args: argparse.Namespace) -> int:
     """Monte Carlo comparison of the strategies."""
-    from ..montecarlo import monte_carlo
+    from .._montecarlo import monte_carlo
 
     model = model_from(args)
     _check_counts(model, args.poses_per_leg)

@@ -1,0 +1,120 @@
+"""Evaluation: positioning accuracy over the workspace, measured and predicted.
+
+The local positioning error at a target pose (Figure 4 of the paper): command the joints from
+the *calibrated* inverse kinematics at the target, let the *real* mechanism move (real forward
+kinematics), and measure the distance to the target. Position (m) and orientation (rad)
+coordinates are told apart by their units and reported separately.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._model import KinematicModel
+from ._parameters import ParameterSet
+
+__all__ = [
+    "position_columns",
+    "orientation_columns",
+    "positioning_errors",
+    "accuracy",
+    "error_sensitivity",
+    "prediction_matrix",
+    "predicted_errors",
+]
+
+
+def position_columns(model: KinematicModel) -> np.ndarray:
+    """Indices of the pose coordinates in metres."""
+    return np.array([i for i, c in enumerate(model.spec.pose) if c.unit == "m"], int)
+
+
+def orientation_columns(model: KinematicModel) -> np.ndarray:
+    """Indices of the pose coordinates in radians."""
+    return np.array([i for i, c in enumerate(model.spec.pose) if c.unit == "rad"], int)
+
+
+def positioning_errors(model: KinematicModel, targets, calibrated: ParameterSet, real: ParameterSet) -> dict[str, np.ndarray]:
+    """Errors at target poses: calibrated IK, then real FK, then distance to target.
+
+    Returns
+    -------
+    dict
+        ``"position"`` (N,) in m, and ``"orientation"`` (N,) in rad when the pose has angles.
+    """
+    targets = np.asarray(targets, float)
+    q = model.inverse(targets, calibrated)
+    reached = model.forward(q, real, seed=targets)
+    d = reached - targets
+    out = {"position": np.linalg.norm(d[:, position_columns(model)], axis=1)}
+    rot = orientation_columns(model)
+    if rot.size:
+        out["orientation"] = np.linalg.norm(d[:, rot], axis=1)
+    return out
+
+
+def _stats(before: np.ndarray, after: np.ndarray) -> dict[str, float]:
+    return {
+        "rms_before": float(np.sqrt(np.mean(before**2))),
+        "rms_after": float(np.sqrt(np.mean(after**2))),
+        "max_before": float(before.max()),
+        "max_after": float(after.max()),
+    }
+
+
+def accuracy(model: KinematicModel, targets, calibrated: ParameterSet, real: ParameterSet,
+             nominal: ParameterSet | None = None) -> dict:
+    """RMS and maximum positioning error before (nominal model) and after calibration.
+
+    Returns
+    -------
+    dict
+        ``rms_before``, ``rms_after``, ``max_before``, ``max_after`` (m), ``points``, and
+        ``orientation`` with the same keys in rad when the pose has angles.
+    """
+    nominal = nominal or model.nominal
+    before = positioning_errors(model, targets, nominal, real)
+    after = positioning_errors(model, targets, calibrated, real)
+    out = _stats(before["position"], after["position"])
+    out["points"] = int(len(targets))
+    if "orientation" in before:
+        out["orientation"] = _stats(before["orientation"], after["orientation"])
+    return out
+
+
+def error_sensitivity(model: KinematicModel, params: ParameterSet, poses) -> np.ndarray:
+    """``dr/dphi`` of the positioning error, shape ``(N, m, n_legs * n_params)``.
+
+    To first order, commanding with parameters off by ``dphi`` moves the real end effector by
+    ``G^-1 C dphi`` (``G`` the stacked ``dq/dr``, ``C`` the block-diagonal ``dq/dphi``).
+    """
+    poses = np.asarray(poses, float)
+    q = model.inverse(poses, params)
+    N, L, n, m = poses.shape[0], model.n_legs, model.n_params, model.n_pose
+    G = model.pose_jacobian(poses, params, q)
+    C = np.zeros((N, L, L * n))
+    for k in range(L):
+        C[:, k, k * n : (k + 1) * n] = model.identification_jacobian(k, poses, params.array[k], q[:, k])
+    return np.linalg.solve(G, C) if L == m else np.einsum("nml,nlp->nmp", np.linalg.pinv(G), C)
+
+
+def prediction_matrix(model: KinematicModel, params: ParameterSet, poses, leg: int | None = None) -> np.ndarray:
+    """``W = mean_j M_j^T M_j`` over poses, ``M`` the position rows of :func:`error_sensitivity`.
+
+    ``trace(W cov)`` is the mean squared positioning error a parameter covariance ``cov``
+    predicts over those poses: the I-optimality criterion. With ``leg``, the block of that leg.
+    """
+    M = error_sensitivity(model, params, poses)[:, position_columns(model), :]
+    if leg is not None:
+        n = model.n_params
+        M = M[:, :, leg * n : (leg + 1) * n]
+    return np.einsum("nmp,nmq->pq", M, M) / M.shape[0]
+
+
+def predicted_errors(model: KinematicModel, params: ParameterSet, cov: np.ndarray, poses) -> np.ndarray:
+    """Expected RMS positioning error (m) at each pose for a parameter covariance ``cov``.
+
+    ``cov`` has shape ``(n_legs * n_params,)*2``, legs in order.
+    """
+    M = error_sensitivity(model, params, poses)[:, position_columns(model), :]
+    return np.sqrt(np.einsum("nmp,pq,nmq->n", M, cov, M))

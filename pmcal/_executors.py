@@ -1,0 +1,68 @@
+"""Executors: where the protocol's tasks and Monte Carlo trials run.
+
+Anything with the ``concurrent.futures`` ``submit(fn, *args) -> future`` interface works:
+:class:`~pmcal._pipeline.SerialExecutor` (the default), a local process pool, or a Dask
+distributed client (the optional extra ``dask``). Every task draws its random numbers from
+its own seed stream, so one seed gives the same numbers on every executor.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from collections.abc import Iterator
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any
+
+from .exceptions import DataError, PmcalError
+
+__all__ = ["EXECUTORS", "make_executor"]
+
+EXECUTORS = ("serial", "process", "dask")
+
+
+@contextlib.contextmanager
+def make_executor(kind: str = "serial", *, workers: int | None = None, scheduler: str | None = None) -> Iterator[Any]:
+    """Open an executor; close it (and any cluster it started) on exit.
+
+    Parameters
+    ----------
+    kind : {"serial", "process", "dask"}
+    workers : int, optional
+        Worker processes for ``process`` and for a local Dask cluster (default: the CPU count).
+    scheduler : str, optional
+        Address of an existing Dask scheduler to join (``tcp://host:8786``); without it a
+        local cluster is started on the loopback interface.
+
+    Yields
+    ------
+    executor
+        An object with ``submit(fn, *args, **kwargs)`` returning futures with ``result()``.
+    """
+    if kind not in EXECUTORS:
+        raise DataError(f"unknown executor {kind!r}; choose one of {list(EXECUTORS)}")
+    if workers is not None and int(workers) < 1:
+        raise DataError(f"--workers must be at least 1, got {workers}")
+    n = int(workers) if workers else (os.cpu_count() or 1)
+    if kind == "serial":
+        from ._pipeline import SerialExecutor
+
+        yield SerialExecutor()
+        return
+    if kind == "process":
+        import multiprocessing
+
+        with ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn")) as pool:
+            yield pool
+        return
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError as exc:
+        raise PmcalError("the dask executor needs the optional extra: pip install 'pmcal[dask]'") from exc
+    if scheduler:
+        with Client(scheduler) as client:
+            yield client
+        return
+    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=None) as cluster, Client(cluster) as client:
+        yield client

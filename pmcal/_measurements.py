@@ -1,0 +1,113 @@
+"""Measurements: measured poses and joint readings, and the sources that produce them."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from .exceptions import DataError
+
+__all__ = ["COMMON", "Measurements", "MeasurementSource"]
+
+COMMON = -1
+"""Value of ``Measurements.leg`` for a pose every leg uses (a common, traditional pose)."""
+
+
+@dataclass(frozen=True)
+class Measurements:
+    """Measured poses and joint readings (SI units).
+
+    Parameters
+    ----------
+    poses : ndarray, shape (N, m)
+        Measured end-effector poses.
+    joints : ndarray, shape (N, n_legs)
+        Joint readings of every leg at each pose (every encoder is read at every pose).
+    leg : ndarray of int, shape (N,)
+        Index of the leg whose experiment the pose belongs to, or -1 when every leg uses it.
+    source : str
+        Where they come from (``"simulation"``, a file name), for messages.
+    lines : ndarray of int, shape (N,), optional
+        Line numbers in the source file, for messages.
+    """
+
+    poses: np.ndarray
+    joints: np.ndarray
+    leg: np.ndarray
+    source: str = "memory"
+    lines: np.ndarray | None = field(default=None)
+
+    def __post_init__(self):
+        p = np.asarray(self.poses, float)
+        j = np.asarray(self.joints, float)
+        g = np.asarray(self.leg, int)
+        if p.ndim != 2 or j.ndim != 2 or g.shape != (p.shape[0],) or j.shape[0] != p.shape[0]:
+            raise DataError(
+                f"{self.source}: inconsistent measurement shapes poses {p.shape}, joints {j.shape}, leg {g.shape}"
+            )
+        for name, arr in (("pose", p), ("joint reading", j)):
+            bad = np.argwhere(~np.isfinite(arr))
+            if bad.size:
+                i = int(bad[0][0])
+                where = f"line {int(self.lines[i])}" if self.lines is not None else f"row {i}"
+                raise DataError(f"{self.source}, {where}: {name} value {arr[tuple(bad[0])]} is not finite")
+        object.__setattr__(self, "poses", p)
+        object.__setattr__(self, "joints", j)
+        object.__setattr__(self, "leg", g)
+
+    def __len__(self) -> int:
+        return self.poses.shape[0]
+
+    def rows_for(self, leg: int, pooled: bool = False) -> np.ndarray:
+        """Indices of the rows leg ``leg`` uses: its own and the common ones, or all if pooled."""
+        if pooled:
+            return np.arange(len(self))
+        return np.flatnonzero((self.leg == leg) | (self.leg == COMMON))
+
+    def subset(self, rows) -> Measurements:
+        """The measurements at the given rows."""
+        rows = np.asarray(rows, int)
+        return Measurements(
+            self.poses[rows], self.joints[rows], self.leg[rows], self.source,
+            None if self.lines is None else self.lines[rows],
+        )
+
+    @staticmethod
+    def concatenate(parts: list[Measurements]) -> Measurements:
+        """Join several measurement sets (same mechanism)."""
+        if not parts:
+            raise DataError("no measurements to join")
+        lines = None if any(p.lines is None for p in parts) else np.concatenate([p.lines for p in parts])
+        return Measurements(
+            np.vstack([p.poses for p in parts]),
+            np.vstack([p.joints for p in parts]),
+            np.concatenate([p.leg for p in parts]),
+            parts[0].source,
+            lines,
+        )
+
+    def count(self, per_leg_reading: bool) -> int:
+        """How many numbers were measured: pose coordinates plus joint readings used.
+
+        Parameters
+        ----------
+        per_leg_reading : bool
+            True when a leg's own pose counts one joint reading (divide and conquer without
+            pooling); False when every joint reading counts.
+        """
+        m = self.poses.shape[1]
+        n_legs = self.joints.shape[1]
+        if per_leg_reading:
+            own = self.leg >= 0
+            return int(own.sum() * (m + 1) + (~own).sum() * (m + n_legs))
+        return int(len(self) * (m + n_legs))
+
+
+class MeasurementSource(Protocol):
+    """Anything that measures the mechanism at commanded poses (a simulator, a file, a robot)."""
+
+    def measure(self, poses: np.ndarray, leg: np.ndarray, seed: int | np.random.SeedSequence) -> Measurements:
+        """Measure at the designed poses; ``leg`` as in :class:`Measurements`."""
+        ...

@@ -1,0 +1,601 @@
+"""KinematicModel: numeric kinematics derived from a mechanism's symbolic leg constraints.
+
+For every leg ``k`` the plugin states ``f(r, q_k, phi_k) = 0``. From it, by the implicit
+function theorem, the framework derives the leg's identification Jacobian
+``C = dq/dphi = -(df/dq)^-1 df/dphi`` and pose Jacobian ``G = dq/dr = -(df/dq)^-1 df/dr``,
+inverse kinematics (closed form, or Newton on ``f`` for ``q``), forward kinematics (closed form,
+or Newton on the stacked constraints for ``r``) and singularity measures. Everything is
+vectorized over poses; arrays of poses have shape ``(N, m)``, joint readings ``(N, n_legs)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._parameters import ParameterSet
+from ._registry import get_mechanism
+from ._symbolic import CompiledLeg, broadcast_columns, compile_leg
+from ._types import MechanismSpec
+from .exceptions import ConvergenceError, DataError, UnreachablePoseError
+
+__all__ = ["KinematicModel", "LegDerivatives", "build_model"]
+
+
+@dataclass(frozen=True)
+class LegDerivatives:
+    """A leg's constraint and its partial derivatives at N poses.
+
+    Attributes
+    ----------
+    f : ndarray, shape (N,)
+    f_q : ndarray, shape (N,)
+    f_phi : ndarray, shape (N, n_params)
+    f_r : ndarray, shape (N, m)
+    """
+
+    f: np.ndarray
+    f_q: np.ndarray
+    f_phi: np.ndarray
+    f_r: np.ndarray
+
+
+def _as_poses(poses, m: int, names=None) -> np.ndarray:
+    arr = np.asarray(poses, dtype=float)
+    if arr.ndim == 1:
+        arr = arr[None, :]
+    if arr.ndim != 2 or arr.shape[1] != m:
+        coords = f" {list(names)}" if names is not None else ""
+        raise DataError(f"poses must have shape (N, {m}){coords}, got {np.shape(poses)}")
+    return arr
+
+
+def _inverse_condition(A: np.ndarray) -> np.ndarray:
+    """s_min / s_max of a stack of matrices ``(N, a, b)``; closed form for 2 x 2."""
+    if A.shape[1:] == (2, 2):
+        a, b, c, d = A[:, 0, 0], A[:, 0, 1], A[:, 1, 0], A[:, 1, 1]
+        fro = a * a + b * b + c * c + d * d
+        det = np.abs(a * d - b * c)
+        disc = np.sqrt(np.maximum(fro * fro - 4 * det * det, 0.0))
+        smax2 = 0.5 * (fro + disc)
+        with np.errstate(all="ignore"):
+            return np.where(smax2 > 0, det / smax2, 0.0)
+    s = np.linalg.svd(A, compute_uv=False)
+    with np.errstate(all="ignore"):
+        return np.where(s[:, 0] > 0, s[:, -1] / s[:, 0], 0.0)
+
+
+def _describe_indices(idx: np.ndarray, limit: int = 5) -> str:
+    shown = ", ".join(str(int(i)) for i in idx[:limit])
+    return shown + (f" and {idx.size - limit} more" if idx.size > limit else "")
+
+
+class KinematicModel:
+    """The numeric model of a registered mechanism.
+
+    Build it with :func:`build_model`, which caches one model per specification.
+
+    Parameters
+    ----------
+    spec : MechanismSpec
+        The validated specification.
+
+    Attributes
+    ----------
+    spec : MechanismSpec
+    name : str
+    legs : tuple of str
+    pose_names, parameter_names : tuple of str
+    n_legs, n_pose, n_params : int
+    nominal : ParameterSet
+        The plugin's nominal parameters.
+    default_real : ParameterSet or None
+        The plugin's embedded "real" parameters, if any.
+    """
+
+    newton_tol = 1e-13
+    newton_max_iter = 50
+
+    def __init__(self, spec: MechanismSpec):
+        self.spec = spec
+        self.name = spec.name
+        self.legs = spec.leg_names
+        self.pose_names = spec.pose_names
+        self.parameter_names = spec.leg.parameter_names
+        self.n_legs = len(self.legs)
+        self.n_pose = len(self.pose_names)
+        self.n_params = len(self.parameter_names)
+        #: Parameters held at their nominal values in identification and design (the spec's
+        #: ``Parameter(fixed=True)`` ones, or those of :meth:`with_fixed`).
+        self.fixed: tuple[str, ...] = tuple(p.name for p in spec.leg.parameters if getattr(p, "fixed", False))
+        self.compiled: CompiledLeg = compile_leg(spec)
+        self.nominal = ParameterSet.from_mapping(
+            self.legs, self.parameter_names, {d.name: d.nominal for d in spec.legs}
+        )
+        self._workspaces: dict = {}
+        # column scales of dq/dr for the conditioning index (angles as arc lengths)
+        self._cond_scale = np.ones(self.n_pose)
+        if spec.characteristic_length:
+            for i, c in enumerate(spec.pose):
+                if c.unit == "rad":
+                    self._cond_scale[i] = 1.0 / float(spec.characteristic_length)
+        self.default_real = None
+        if all(d.real is not None for d in spec.legs):
+            self.default_real = ParameterSet.from_mapping(
+                self.legs, self.parameter_names, {d.name: d.real for d in spec.legs}
+            )
+
+    def workspace(self, margin: float | None = None):
+        """The usable workspace for the nominal parameters (cached per margin).
+
+        Parameters
+        ----------
+        margin : float, optional
+            Conditioning margin; default the plugin's ``default_margin``.
+        """
+        margin = self.spec.default_margin if margin is None else float(margin)
+        if margin < 0 or margin >= 1:
+            raise DataError(f"the conditioning margin must be in [0, 1), got {margin}")
+        if margin not in self._workspaces:
+            self._workspaces[margin] = self.spec.workspace(self, margin)
+        return self._workspaces[margin]
+
+    def with_nominal(self, nominal: ParameterSet) -> KinematicModel:
+        """A model of the same mechanism whose nominal parameters are ``nominal``.
+
+        The symbolic compilation is shared; the usable workspace is recomputed for the new
+        nominal parameters. The original model is untouched. Used to make a calibrated model
+        the next nominal one.
+        """
+        if nominal.legs != self.legs or nominal.names != self.parameter_names:
+            raise DataError(
+                f"{self.name}: nominal parameters for legs {list(nominal.legs)} / {list(nominal.names)} do not match "
+                f"legs {list(self.legs)} / parameters {list(self.parameter_names)}"
+            )
+        if nominal == self.nominal:
+            return self
+        other = object.__new__(type(self))
+        other.__dict__.update(self.__dict__)
+        other.nominal = nominal
+        other._workspaces = {}
+        return other
+
+    @property
+    def free(self) -> np.ndarray:
+        """Boolean mask ``(n_params,)`` of the parameters identified (not :attr:`fixed`)."""
+        return np.array([name not in self.fixed for name in self.parameter_names])
+
+    def with_fixed(self, names) -> KinematicModel:
+        """A model of the same mechanism whose parameters ``names`` are held at their nominal values.
+
+        Fixed parameters are not identified (in every leg): identification and pose design work
+        on the free ones, and the fixed ones keep their starting values and report no variance.
+        Use it for quantities known better than a calibration could tell (a measured link length,
+        a leg's angle around the base), or to remove an unobservable combination the
+        identifiability report names. ``names`` replaces the spec's own fixed set; pass ``()``
+        to identify everything.
+
+        Raises
+        ------
+        DataError
+            On an unknown parameter name, or if every parameter would be fixed.
+        """
+        names = tuple(dict.fromkeys(str(n) for n in names))
+        unknown = [n for n in names if n not in self.parameter_names]
+        if unknown:
+            raise DataError(f"{self.name}: cannot fix {unknown}: the parameters of a leg are {list(self.parameter_names)}")
+        if len(names) == self.n_params:
+            raise DataError(f"{self.name}: fixing every parameter {list(names)} leaves nothing to identify")
+        if names == self.fixed:
+            return self
+        other = object.__new__(type(self))
+        other.__dict__.update(self.__dict__)
+        other.fixed = names
+        return other
+
+    def __reduce__(self):
+        # Lambdified functions do not pickle: ship the spec (or just the name of a registered
+        # mechanism) and rebuild in the worker, keeping the nominal set, the fixed parameters and
+        # the computed workspaces.
+        return (_restore_model, (self.spec, self.nominal, dict(self._workspaces), self.fixed))
+
+    # -- helpers -------------------------------------------------------------------------------
+    def _args(self, poses: np.ndarray, phi) -> tuple[list, list]:
+        if isinstance(phi, ParameterSet):
+            raise DataError(
+                f"this function of {self.name} takes one leg's parameter array (shape ({self.n_params},) or "
+                f"(N, {self.n_params})), got a ParameterSet; pass params.array[k] for leg k"
+            )
+        phi = np.asarray(phi, dtype=float)
+        if phi.shape[-1] != self.n_params:
+            raise DataError(f"a leg of {self.name} has {self.n_params} parameters, got {phi.shape[-1]}")
+        return [poses[:, i] for i in range(self.n_pose)], [phi[..., j] for j in range(self.n_params)]
+
+    def _leg_phi(self, params: ParameterSet | np.ndarray, leg: int) -> np.ndarray:
+        if isinstance(params, ParameterSet):
+            return params.array[leg]
+        arr = np.asarray(params, dtype=float)
+        return arr[leg] if arr.ndim == 2 and arr.shape[0] == self.n_legs and arr.shape[1] == self.n_params else arr
+
+    def leg_index(self, leg: int | str) -> int:
+        """Position of a leg given by index or name."""
+        return self.nominal.leg_index(leg)
+
+    # -- the constraint and its derivatives ------------------------------------------------------
+    def constraint(self, poses, q, phi) -> np.ndarray:
+        """``f(r, q, phi)`` of a leg at N poses."""
+        poses = _as_poses(poses, self.n_pose)
+        r, p = self._args(poses, phi)
+        with np.errstate(all="ignore"):
+            return np.broadcast_to(self.compiled.f(*r, np.asarray(q, float), *p), (poses.shape[0],)).astype(float)
+
+    def derivatives(self, poses, q, phi) -> LegDerivatives:
+        """The constraint and its partial derivatives at N poses.
+
+        Parameters
+        ----------
+        poses : array_like, shape (N, m)
+        q : array_like, shape (N,)
+            The leg's joint readings.
+        phi : array_like, shape (n_params,) or (N, n_params)
+            The leg's parameters.
+        """
+        poses = _as_poses(poses, self.n_pose)
+        n = poses.shape[0]
+        r, p = self._args(poses, phi)
+        with np.errstate(all="ignore"):
+            out = broadcast_columns(self.compiled.derivatives(*r, np.asarray(q, float), *p), n)
+        k = self.n_params
+        return LegDerivatives(out[:, 0], out[:, 1], out[:, 2 : 2 + k], out[:, 2 + k :])
+
+    # -- inverse kinematics ----------------------------------------------------------------------
+    def inverse_leg(self, leg: int | str, poses, phi, *, branch: str | None = None) -> np.ndarray:
+        """Joint reading of one leg at N poses (its IK), for parameters ``phi``.
+
+        Raises
+        ------
+        UnreachablePoseError
+            Naming the leg and the poses it cannot reach.
+        """
+        k = self.leg_index(leg)
+        poses = _as_poses(poses, self.n_pose)
+        q, ok = self._inverse_leg(poses, phi, branch)
+        if not ok.all():
+            bad = np.flatnonzero(~ok)
+            raise UnreachablePoseError(
+                f"leg {self.legs[k]!r} of {self.name} cannot reach pose(s) {_describe_indices(bad)} "
+                f"(first: {dict(zip(self.pose_names, poses[bad[0]].tolist()))}, SI units)",
+                leg=self.legs[k],
+                indices=bad,
+            )
+        return q
+
+    def _inverse_leg(self, poses: np.ndarray, phi, branch: str | None) -> tuple[np.ndarray, np.ndarray]:
+        branch = branch or self.spec.working_mode
+        r, p = self._args(poses, phi)
+        n = poses.shape[0]
+        with np.errstate(all="ignore"):
+            if branch in self.compiled.ik:
+                q = np.broadcast_to(self.compiled.ik[branch](*r, *p), (n,)).astype(float)
+                ok = np.isfinite(q)
+                q = np.where(ok, q, 0.0)
+                return q, ok
+            seed_fn = self.compiled.seeds.get(branch)
+            q = np.broadcast_to(seed_fn(*r, *p), (n,)).astype(float) if seed_fn else np.zeros(n)
+            return self._newton_q(poses, q, phi)
+
+    def _newton_q(self, poses, q, phi) -> tuple[np.ndarray, np.ndarray]:
+        q = q.copy()
+        done = np.zeros(q.shape, bool)
+        for _ in range(self.newton_max_iter):
+            d = self.derivatives(poses, q, phi)
+            step = d.f / d.f_q
+            step = np.where(np.isfinite(step), step, np.nan)
+            q = q - np.nan_to_num(step)
+            done = np.abs(step) <= self.newton_tol * (1.0 + np.abs(q))
+            if done.all():
+                break
+        f = self.constraint(poses, q, phi)
+        ok = done & np.isfinite(q) & np.isfinite(f)
+        return np.where(ok, q, 0.0), ok
+
+    def inverse(self, poses, params: ParameterSet, *, branch: str | None = None) -> np.ndarray:
+        """Joint readings of every leg at N poses, shape ``(N, n_legs)``.
+
+        Raises
+        ------
+        UnreachablePoseError
+            For the first leg that cannot reach some pose.
+        """
+        poses = _as_poses(poses, self.n_pose)
+        return np.column_stack(
+            [self.inverse_leg(k, poses, self._leg_phi(params, k), branch=branch) for k in range(self.n_legs)]
+        )
+
+    def reachable(self, poses, params: ParameterSet) -> np.ndarray:
+        """Boolean mask ``(N,)``: poses every leg can reach in the working mode."""
+        poses = _as_poses(poses, self.n_pose)
+        ok = np.ones(poses.shape[0], bool)
+        for k in range(self.n_legs):
+            ok &= self._inverse_leg(poses, self._leg_phi(params, k), None)[1]
+        return ok
+
+    # -- forward kinematics ----------------------------------------------------------------------
+    def forward(self, q, params: ParameterSet, *, seed=None, closed_form: bool = True) -> np.ndarray:
+        """End-effector poses from joint readings ``q`` (shape ``(N, n_legs)``).
+
+        Uses the plugin's closed form when there is one (and ``closed_form``), otherwise Newton
+        on the stacked constraints from ``seed`` (default: the plugin's home pose). With more
+        legs than pose coordinates (redundant actuation) the stacked constraints are solved in
+        the least-squares sense (Gauss-Newton): for consistent readings that is the exact pose;
+        for inconsistent ones (commands of a mechanism whose geometry differs from the model)
+        it is the compromise pose minimising the constraint residuals.
+
+        Raises
+        ------
+        ConvergenceError
+            Naming the rows where no assembly was found or Newton did not converge.
+        """
+        q = np.asarray(q, dtype=float)
+        if q.ndim == 1:
+            q = q[None, :]
+        if q.ndim != 2 or q.shape[1] != self.n_legs:
+            raise DataError(f"joint readings must have shape (N, {self.n_legs}), got {q.shape}")
+        phis = [self._leg_phi(params, k) for k in range(self.n_legs)]
+        if closed_form and self.spec.forward is not None:
+            with np.errstate(all="ignore"):
+                poses = np.asarray(self.spec.forward(q, phis), dtype=float)
+            bad = np.flatnonzero(~np.isfinite(poses).all(axis=1))
+            if bad.size:
+                raise ConvergenceError(
+                    f"{self.name}: no assembly in the stated mode for joint readings row(s) "
+                    f"{_describe_indices(bad)}",
+                    indices=bad,
+                )
+            return poses
+        if seed is None:
+            if self.spec.home is None:
+                raise DataError(f"{self.name}: forward kinematics needs a seed pose (the plugin gives no home)")
+            seed = self.spec.home
+        r = np.array(np.broadcast_to(np.asarray(seed, float), (q.shape[0], self.n_pose)))
+        return self._newton_r(r, q, phis)
+
+    def _stacked(self, poses, q, phis) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        n = poses.shape[0]
+        F = np.empty((n, self.n_legs))
+        Fq = np.empty((n, self.n_legs))
+        Fr = np.empty((n, self.n_legs, self.n_pose))
+        for k in range(self.n_legs):
+            d = self.derivatives(poses, q[:, k], phis[k])
+            F[:, k], Fq[:, k], Fr[:, k, :] = d.f, d.f_q, d.f_r
+        return F, Fq, Fr
+
+    def _newton_r(self, r, q, phis) -> np.ndarray:
+        square = self.n_legs == self.n_pose
+        active = np.ones(r.shape[0], bool)
+        converged = np.zeros(r.shape[0], bool)
+        for _ in range(self.newton_max_iter):
+            idx = np.flatnonzero(active)
+            if idx.size == 0:
+                break
+            F, _, Fr = self._stacked(r[idx], q[idx], phis)
+            try:
+                if square:
+                    step = np.linalg.solve(Fr, F[..., None])[..., 0]
+                else:  # Gauss-Newton: the normal equations of the stacked (over-determined) constraints
+                    FrT = np.swapaxes(Fr, 1, 2)
+                    step = np.linalg.solve(FrT @ Fr, (FrT @ F[..., None]))[..., 0]
+            except np.linalg.LinAlgError:
+                step = np.stack([np.linalg.lstsq(a, b, rcond=None)[0] for a, b in zip(Fr, F)])
+            r[idx] -= step
+            small = np.linalg.norm(step, axis=1) <= 1e-14 * (1.0 + np.linalg.norm(r[idx], axis=1))
+            converged[idx[small]] = True
+            active[idx[small | ~np.isfinite(step).all(axis=1)]] = False
+        ok = np.isfinite(r).all(axis=1)
+        if square:
+            F, _, _ = self._stacked(r, q, phis)
+            ok &= np.abs(F).max(axis=1) < 1e-9
+        else:  # a compromise pose leaves residuals: require a converged Gauss-Newton instead
+            ok &= converged
+        bad = np.flatnonzero(~ok)
+        if bad.size:
+            what = "Newton" if square else "Gauss-Newton"
+            raise ConvergenceError(
+                f"{self.name}: forward kinematics ({what} on the stacked leg constraints) did not "
+                f"converge for joint readings row(s) {_describe_indices(bad)}; try another seed",
+                indices=bad,
+            )
+        return r
+
+    # -- Jacobians -------------------------------------------------------------------------------
+    def identification_jacobian(self, leg: int | str, poses, phi, q=None) -> np.ndarray:
+        """``C = dq/dphi`` of one leg at N poses, shape ``(N, n_params)``.
+
+        Parameters
+        ----------
+        leg : int or str
+        poses : array_like, shape (N, m)
+        phi : array_like, shape (n_params,)
+        q : array_like, shape (N,), optional
+            The leg's joint readings at the poses; computed by IK when omitted.
+        """
+        poses = _as_poses(poses, self.n_pose)
+        if q is None:
+            q = self.inverse_leg(leg, poses, phi)
+        r, p = self._args(poses, phi)
+        with np.errstate(all="ignore"):  # f_q = 0 (a type I singularity) gives inf, as the division would
+            return broadcast_columns(self.compiled.jacobian_c(*r, np.asarray(q, float), *p), poses.shape[0])
+
+    def leg_jacobians(self, leg: int | str, poses, phi, q=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Joint reading, ``C = dq/dphi`` and ``G = dq/dr`` of one leg at N poses.
+
+        Parameters
+        ----------
+        leg : int or str
+        poses : array_like, shape (N, m)
+        phi : array_like, shape (n_params,) or (N, n_params)
+        q : array_like, shape (N,), optional
+            The leg's joint readings at the poses; computed by IK when omitted.
+
+        Returns
+        -------
+        q : ndarray, shape (N,)
+            Joint readings.
+        C : ndarray, shape (N, n_params)
+            Identification Jacobian ``dq/dphi``.
+        G : ndarray, shape (N, m)
+            Pose Jacobian ``dq/dr``.
+        """
+        poses = _as_poses(poses, self.n_pose)
+        if q is None:
+            q = self.inverse_leg(leg, poses, phi)
+        q = np.asarray(q, float)
+        r, p = self._args(poses, phi)
+        with np.errstate(all="ignore"):
+            cg = broadcast_columns(self.compiled.jacobians(*r, q, *p), poses.shape[0])
+        k = self.n_params
+        return q, cg[:, :k], cg[:, k:]
+
+    def pose_jacobian(self, poses, params: ParameterSet, q=None) -> np.ndarray:
+        """Stacked ``G = dq/dr`` of all legs at N poses, shape ``(N, n_legs, m)``."""
+        poses = _as_poses(poses, self.n_pose)
+        if q is None:
+            q = self.inverse(poses, params)
+        out = np.empty((poses.shape[0], self.n_legs, self.n_pose))
+        for k in range(self.n_legs):
+            d = self.derivatives(poses, q[:, k], self._leg_phi(params, k))
+            out[:, k, :] = -d.f_r / d.f_q[:, None]
+        return out
+
+    # -- singularities ---------------------------------------------------------------------------
+    def conditioning(self, poses, params: ParameterSet, q=None) -> np.ndarray:
+        """Inverse condition number of the stacked ``G`` at N poses (0 at a singularity, <= 1).
+
+        Angle columns are homogenised by the spec's ``characteristic_length`` when it has one.
+        Unreachable poses get 0.
+        """
+        poses = _as_poses(poses, self.n_pose)
+        out = np.zeros(poses.shape[0])
+        if q is None:
+            q, ok = self._inverse_all(poses, params)
+        else:
+            ok = np.ones(poses.shape[0], bool)
+        if ok.any():
+            with np.errstate(all="ignore"):
+                G = np.nan_to_num(self.pose_jacobian(poses[ok], params, q[ok]), nan=0.0, posinf=0.0, neginf=0.0)
+                c = _inverse_condition(G * self._cond_scale)
+            out[ok] = np.where(np.isfinite(c), c, 0.0)
+        return out
+
+    def _inverse_all(self, poses, params) -> tuple[np.ndarray, np.ndarray]:
+        n = poses.shape[0]
+        q = np.zeros((n, self.n_legs))
+        ok = np.ones(n, bool)
+        for k in range(self.n_legs):
+            q[:, k], okk = self._inverse_leg(poses, self._leg_phi(params, k), None)
+            ok &= okk
+        return q, ok
+
+    def singularity(self, poses, params: ParameterSet, q=None) -> dict[str, np.ndarray]:
+        """Singularity measures at N poses.
+
+        Returns
+        -------
+        dict
+            ``"type1"`` ``(N, n_legs)``: ``|df/dq| / ||(df/dq, df/dr)||`` per leg, 0 where the
+            leg is at its boundary (a type I, serial singularity); ``"type2"`` ``(N,)``: inverse
+            condition number of the stacked ``df/dr``, 0 where the platform gains a freedom
+            (type II, parallel singularity); ``"type2_sign"`` ``(N,)``: sign of ``det(df/dr)``
+            when square (it changes across a type II singularity: the assembly mode);
+            ``"conditioning"`` ``(N,)``: :meth:`conditioning`.
+        """
+        poses = _as_poses(poses, self.n_pose)
+        if q is None:
+            q = self.inverse(poses, params)
+        phis = [self._leg_phi(params, k) for k in range(self.n_legs)]
+        _, Fq, Fr = self._stacked(poses, q, phis)
+        t1 = np.abs(Fq) / np.sqrt(Fq**2 + (Fr**2).sum(axis=2))
+        t2 = _inverse_condition(Fr * self._cond_scale)
+        sign = np.sign(np.linalg.det(Fr)) if self.n_legs == self.n_pose else np.ones(poses.shape[0])
+        return {"type1": t1, "type2": t2, "type2_sign": sign, "conditioning": self.conditioning(poses, params, q)}
+
+    def assembly_sign(self, pose, params: ParameterSet) -> float:
+        """Sign of ``det df/dr`` at one pose: it labels the assembly mode there."""
+        return float(self.singularity(_as_poses(pose, self.n_pose), params)["type2_sign"][0])
+
+    def usable(
+        self, poses, params: ParameterSet, margin: float, reference=None, *, sign: float | None = None
+    ) -> np.ndarray:
+        """Mask of usable poses.
+
+        A pose is usable when every leg reaches it in the working mode, the conditioning index
+        is at least ``margin`` (and positive) and, if a ``reference`` pose (or its assembly
+        ``sign``, from :meth:`assembly_sign`) is given, the assembly mode is the same as there.
+        """
+        poses = _as_poses(poses, self.n_pose)
+        q, good = self._inverse_all(poses, params)
+        idx = np.flatnonzero(good)
+        if idx.size == 0:
+            return good
+        phis = [self._leg_phi(params, k) for k in range(self.n_legs)]
+        _, Fq, Fr = self._stacked(poses[idx], q[idx], phis)
+        with np.errstate(all="ignore"):
+            G = np.nan_to_num(-Fr / Fq[:, :, None], nan=0.0, posinf=0.0, neginf=0.0)
+        cond = _inverse_condition(G * self._cond_scale)
+        ok = (cond >= margin) & (cond > 0)
+        if sign is None and reference is not None:
+            sign = self.assembly_sign(reference, params)
+        if sign is not None and self.n_legs == self.n_pose:
+            ok &= np.sign(np.linalg.det(Fr)) == sign
+        good[idx] = ok
+        return good
+
+
+_MODELS: dict[int, tuple[MechanismSpec, KinematicModel]] = {}
+_RESTORED: dict[str, KinematicModel] = {}
+
+
+def _restore_model(spec: MechanismSpec, nominal: ParameterSet, workspaces: dict, fixed=None) -> KinematicModel:
+    """Unpickle a model: one rebuild per mechanism and process."""
+    try:
+        registered = get_mechanism(spec.name)
+    except Exception:
+        registered = None
+    if registered is not None and registered == spec:
+        base = build_model(spec.name)
+    else:
+        base = _RESTORED.get(spec.name)
+        if base is None or base.spec != spec:
+            base = _RESTORED[spec.name] = KinematicModel(spec)
+    model = base.with_nominal(nominal)
+    if fixed is not None:
+        model = model.with_fixed(fixed)
+    for margin, ws in workspaces.items():
+        model._workspaces.setdefault(margin, ws)
+    return model
+
+
+def build_model(mechanism: str | MechanismSpec) -> KinematicModel:
+    """The numeric model of a mechanism, built once per specification and cached.
+
+    Parameters
+    ----------
+    mechanism : str or MechanismSpec
+        A registered mechanism's name, or a specification (validated first).
+    """
+    if isinstance(mechanism, str):
+        spec = get_mechanism(mechanism)
+    else:
+        from ._validate import validate_spec
+
+        spec = mechanism
+        if id(spec) not in _MODELS:
+            validate_spec(spec, plugin="<direct>")
+    hit = _MODELS.get(id(spec))
+    if hit is not None and hit[0] is spec:
+        return hit[1]
+    model = KinematicModel(spec)
+    _MODELS[id(spec)] = (spec, model)
+    return model
+

@@ -1,0 +1,235 @@
+"""Plugin discovery: the mechanisms installed plugins provide, found through entry points.
+
+Plugins are modules published under the ``pmcal`` entry-point group. They are loaded one by
+one: a plugin that fails to import, to register, or to return valid specifications is
+reported (distribution, version and error) and skipped, and the others keep working; in strict
+mode the first failure raises instead.
+
+Environment switches, read when the registry is first built:
+
+``PMCAL_DISABLE_PLUGIN_AUTOLOAD``
+    Set to ``1`` to load no entry point at all (plugins can still be registered by hand).
+``PMCAL_BLOCK_PLUGINS``
+    Comma-separated entry-point names never to load (e.g. ``gough``).
+``PMCAL_STRICT_PLUGINS``
+    Set to ``1`` to raise on the first broken plugin instead of skipping it.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.metadata
+import os
+import warnings
+from collections.abc import Iterable
+from dataclasses import dataclass
+from typing import Any
+
+import pluggy
+
+from . import hookspecs
+from ._types import MechanismSpec
+from ._validate import validate_spec
+from .exceptions import (
+    DuplicateMechanismError,
+    PluginError,
+    PluginLoadError,
+    PluginWarning,
+    UnknownMechanismError,
+)
+from .plugin import ENTRY_POINT_GROUP, PROJECT_NAME
+
+__all__ = [
+    "Registry",
+    "PluginInfo",
+    "PluginFailure",
+    "get_registry",
+    "get_mechanism",
+    "list_mechanisms",
+]
+
+_TRUE = {"1", "true", "yes", "on"}
+
+
+@dataclass(frozen=True)
+class PluginInfo:
+    """Where a mechanism comes from: entry-point name, distribution and its version."""
+
+    plugin: str
+    distribution: str
+    version: str
+
+
+@dataclass(frozen=True)
+class PluginFailure:
+    """A plugin that could not be used, and why."""
+
+    plugin: str
+    distribution: str
+    version: str
+    error: str
+
+    def __str__(self) -> str:
+        return f"plugin {self.plugin!r} ({self.distribution} {self.version}): {self.error}"
+
+
+def _env_flag(name: str) -> bool:
+    return os.environ.get(name, "").strip().lower() in _TRUE
+
+
+class Registry:
+    """The registered mechanisms and the plugin manager that provides them.
+
+    Parameters
+    ----------
+    autoload : bool, optional
+        Load the ``pmcal`` entry points. Default: true unless
+        ``PMCAL_DISABLE_PLUGIN_AUTOLOAD`` is set.
+    blocked : iterable of str, optional
+        Entry-point names not to load. Default: ``PMCAL_BLOCK_PLUGINS``.
+    strict : bool, optional
+        Raise on the first broken plugin. Default: ``PMCAL_STRICT_PLUGINS``.
+    """
+
+    def __init__(
+        self,
+        autoload: bool | None = None,
+        blocked: Iterable[str] | None = None,
+        strict: bool | None = None,
+    ):
+        self.autoload = (not _env_flag("PMCAL_DISABLE_PLUGIN_AUTOLOAD")) if autoload is None else autoload
+        if blocked is None:
+            blocked = [b for b in os.environ.get("PMCAL_BLOCK_PLUGINS", "").split(",")]
+        self.blocked = frozenset(b.strip() for b in blocked if b.strip())
+        self.strict = _env_flag("PMCAL_STRICT_PLUGINS") if strict is None else strict
+        self.manager = pluggy.PluginManager(PROJECT_NAME)
+        self.manager.add_hookspecs(hookspecs)
+        self.failures: list[PluginFailure] = []
+        self._info: dict[str, PluginInfo] = {}
+        self._specs: dict[str, tuple[MechanismSpec, PluginInfo]] | None = None
+        if self.autoload:
+            self._load_entry_points()
+
+    # -- loading -----------------------------------------------------------------------------
+    def _fail(self, info: PluginInfo, error: BaseException) -> None:
+        if self.strict:
+            if isinstance(error, PluginError) and not isinstance(error, PluginLoadError):
+                raise error
+            raise PluginLoadError(info.distribution, info.version, info.plugin, error) from error
+        failure = PluginFailure(info.plugin, info.distribution, info.version, f"{type(error).__name__}: {error}")
+        self.failures.append(failure)
+        warnings.warn(f"pmcal skipped a broken {failure}", PluginWarning, stacklevel=3)
+
+    def _load_entry_points(self) -> None:
+        eps = sorted(importlib.metadata.entry_points(group=ENTRY_POINT_GROUP), key=lambda e: e.name)
+        for ep in eps:
+            if ep.name in self.blocked:
+                continue
+            dist = getattr(ep, "dist", None)
+            info = PluginInfo(
+                ep.name,
+                dist.metadata["Name"] if dist is not None else "<unknown>",
+                dist.version if dist is not None else "<unknown>",
+            )
+            try:
+                module = ep.load()
+            except Exception as exc:  # a broken plugin must not take the others down
+                self._fail(info, exc)
+                continue
+            self.register(module, info)
+
+    def register(self, plugin: Any, info: PluginInfo | str) -> None:
+        """Register a plugin object (a module or any object with hook implementations).
+
+        Parameters
+        ----------
+        plugin : object
+            Module or object implementing ``pmcal_mechanisms``.
+        info : PluginInfo or str
+            Its provenance, or just a name for a plugin registered by hand.
+        """
+        if isinstance(info, str):
+            info = PluginInfo(info, "<registered by hand>", "")
+        try:
+            self.manager.register(plugin, name=info.plugin)
+            self.manager.check_pending()
+        except Exception as exc:
+            try:
+                self.manager.unregister(name=info.plugin)
+            except Exception:  # pragma: no cover - it may not have been registered at all
+                pass
+            self._fail(info, exc)
+            return
+        self._info[info.plugin] = info
+        self._specs = None
+
+    # -- collecting ----------------------------------------------------------------------------
+    def _collect(self) -> dict[str, tuple[MechanismSpec, PluginInfo]]:
+        if self._specs is not None:
+            return self._specs
+        found: dict[str, list[tuple[MechanismSpec, PluginInfo]]] = {}
+        for impl in self.manager.hook.pmcal_mechanisms.get_hookimpls():
+            info = self._info.get(impl.plugin_name, PluginInfo(impl.plugin_name, "<unknown>", ""))
+            try:
+                specs = list(impl.function())
+                for spec in specs:
+                    validate_spec(spec, plugin=info.plugin)
+            except Exception as exc:
+                self._fail(info, exc)
+                continue
+            for spec in specs:
+                found.setdefault(spec.name, []).append((spec, info))
+        result: dict[str, tuple[MechanismSpec, PluginInfo]] = {}
+        for name, providers in sorted(found.items()):
+            if len(providers) > 1:
+                who = ", ".join(f"{i.plugin} ({i.distribution} {i.version})".strip() for _, i in providers)
+                raise DuplicateMechanismError(
+                    f"mechanism name {name!r} is registered by {len(providers)} plugins: {who}; "
+                    "uninstall or block all but one (PMCAL_BLOCK_PLUGINS)"
+                )
+            result[name] = providers[0]
+        self._specs = result
+        return result
+
+    def names(self) -> list[str]:
+        """Names of the registered mechanisms, sorted."""
+        return list(self._collect())
+
+    def spec(self, name: str) -> MechanismSpec:
+        """The specification of a registered mechanism.
+
+        Raises
+        ------
+        UnknownMechanismError
+            When no plugin provides it; the message lists the registered names.
+        """
+        specs = self._collect()
+        if name not in specs:
+            known = ", ".join(specs) or "none"
+            hint = ""
+            if self.failures:
+                hint = "; plugins that failed to load: " + "; ".join(str(f) for f in self.failures)
+            raise UnknownMechanismError(f"no mechanism named {name!r} (registered: {known}){hint}")
+        return specs[name][0]
+
+    def provider(self, name: str) -> PluginInfo:
+        """Which plugin provides a mechanism."""
+        self.spec(name)
+        return self._collect()[name][1]
+
+
+@functools.lru_cache(maxsize=1)
+def get_registry() -> Registry:
+    """The process-wide registry, built lazily on first use (never at import time)."""
+    return Registry()
+
+
+def get_mechanism(name: str) -> MechanismSpec:
+    """The specification of a registered mechanism, by name."""
+    return get_registry().spec(name)
+
+
+def list_mechanisms() -> list[tuple[str, PluginInfo]]:
+    """Registered mechanisms with their providers, sorted by name."""
+    reg = get_registry()
+    return [(n, reg.provider(n)) for n in reg.names()]

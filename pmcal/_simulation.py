@@ -1,0 +1,113 @@
+"""The virtual real mechanism: simulated measurements as the paper makes them.
+
+The controller commands the joints from the *nominal* inverse kinematics at a designed pose;
+the real mechanism goes wherever its *real* forward kinematics takes it; the measuring device
+reads that pose, and the encoders read the commands, both with Gaussian noise (paper-notes 6).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._measurements import Measurements
+from ._model import KinematicModel
+from ._parameters import ParameterSet
+from ._types import NoiseModel
+from .exceptions import DataError
+
+__all__ = ["VirtualMechanism", "disturbed_parameters", "as_seed_sequence", "zero_noise_recovery_error"]
+
+
+def as_seed_sequence(seed) -> np.random.SeedSequence:
+    """A SeedSequence from an int, a sequence of ints, or a SeedSequence."""
+    if isinstance(seed, np.random.SeedSequence):
+        return seed
+    if seed is None:
+        raise DataError("a seed is required: every random draw in pmcal is seeded")
+    return np.random.SeedSequence(seed)
+
+
+def disturbed_parameters(model: KinematicModel, sigma: float | dict[str, float], seed) -> ParameterSet:
+    """Nominal parameters plus Gaussian disturbances (a virtual "real" mechanism).
+
+    Parameters
+    ----------
+    model : KinematicModel
+    sigma : float or dict
+        Standard deviation of every parameter's disturbance (SI units of each), or one per
+        parameter name.
+    seed : int or SeedSequence
+    """
+    rng = np.random.default_rng(as_seed_sequence(seed))
+    if isinstance(sigma, dict):
+        s = np.array([float(sigma.get(name, 0.0)) for name in model.parameter_names])
+    else:
+        s = np.full(model.n_params, float(sigma))
+    return ParameterSet(model.legs, model.parameter_names, model.nominal.array + rng.normal(size=model.nominal.array.shape) * s)
+
+
+class VirtualMechanism:
+    """A simulated real mechanism, a :class:`~pmcal._measurements.MeasurementSource`.
+
+    Parameters
+    ----------
+    model : KinematicModel
+    real : ParameterSet, optional
+        The real parameters; default the plugin's embedded ones (or nominal if none).
+    noise : NoiseModel, optional
+        Measurement noise; default the plugin's.
+    command : ParameterSet, optional
+        The parameters the controller commands with (default the nominal ones).
+
+    Notes
+    -----
+    As in the reference paper, the controller commands the joints from the nominal inverse
+    kinematics at each designed pose, the real mechanism reaches the pose its real forward
+    kinematics gives for those commands, and the measured pose and joint readings are these plus
+    Gaussian noise. With more legs than pose coordinates (redundant actuation, e.g. a cable robot)
+    the commands of a mechanism whose geometry differs from the model are inconsistent: the real
+    mechanism settles at the least-squares compromise pose, where every leg is taut, and each
+    encoder reads that leg's real inverse kinematics there (not the command). For a
+    non-redundant mechanism the two readings are the same.
+    """
+
+    def __init__(self, model: KinematicModel, real: ParameterSet | None = None,
+                 noise: NoiseModel | None = None, command: ParameterSet | None = None):
+        self.model = model
+        self.real = real if real is not None else (model.default_real or model.nominal)
+        self.noise = noise if noise is not None else model.spec.noise
+        self.command = command if command is not None else model.nominal
+
+    def true_poses(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Joint readings at the designed poses and the poses the real mechanism reaches.
+
+        The readings are the commands, except with redundant actuation (see Notes).
+        """
+        q = self.model.inverse(poses, self.command)
+        true = self.model.forward(q, self.real, seed=poses)
+        if self.model.n_legs > self.model.n_pose:  # redundant: the readings are the taut legs' real IK
+            q = self.model.inverse(true, self.real)
+        return q, true
+
+    def measure(self, poses: np.ndarray, leg: np.ndarray, seed) -> Measurements:
+        """Simulated measurements at the designed poses, noise drawn from ``seed``."""
+        poses = np.asarray(poses, float)
+        q, true = self.true_poses(poses)
+        rng = np.random.default_rng(as_seed_sequence(seed))
+        sp = np.broadcast_to(np.asarray(self.noise.pose, float), (self.model.n_pose,))
+        noisy_r = true + rng.normal(size=true.shape) * sp
+        noisy_q = q + rng.normal(size=q.shape) * float(self.noise.joint)
+        return Measurements(noisy_r, noisy_q, np.asarray(leg, int), "simulation")
+
+
+def zero_noise_recovery_error(model: KinematicModel, seed: int = 0) -> float:
+    """Largest |estimated - real| after a noiseless divide-and-conquer calibration.
+
+    The real parameters are the plugin's embedded ones, or nominal plus 1e-3 disturbances.
+    """
+    from ._pipeline import CalibrationProtocol
+
+    real = model.default_real or disturbed_parameters(model, 1e-3, seed)
+    source = VirtualMechanism(model, real, NoiseModel(pose=0.0, joint=0.0))
+    result = CalibrationProtocol(model, poses_per_leg=3 * model.n_params, n_candidates=500, seed=seed).run(source)
+    return float(np.abs(result.parameters.array - real.array).max())

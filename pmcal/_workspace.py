@@ -1,0 +1,438 @@
+"""Usable workspaces: where poses may be designed, measured and evaluated.
+
+A workspace is an object with :meth:`Workspace.sample` (candidate poses for pose design),
+:meth:`Workspace.contains` (is a pose usable?), :meth:`Workspace.grid` (evaluation points) and
+:meth:`Workspace.describe` (what ``pmcal info`` and ``--json`` report). Plugins build theirs
+from the helpers here: :func:`maximal_inscribed_disc` for planar point mechanisms, and
+:class:`BoxWorkspace` (a box of pose coordinates, position and orientation, filtered by the
+model's usability test) for any other.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from scipy.stats import qmc
+
+from .exceptions import WorkspaceError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ._model import KinematicModel
+    from ._parameters import ParameterSet
+
+__all__ = ["Workspace", "DiscWorkspace", "BoxWorkspace", "maximal_inscribed_disc", "inscribed_radius"]
+
+#: Seed of the scrambled Halton sequence of :meth:`BoxWorkspace.grid` and
+#: :meth:`BoxWorkspace.usable_fraction` (fixed: the grid never changes).
+GRID_SEED = 20250613
+
+#: Relative tolerance on the box bounds in :meth:`BoxWorkspace.contains` (bounds are inclusive).
+_BOX_RTOL = 1e-12
+
+
+class Workspace(ABC):
+    """The usable workspace of a mechanism (SI units).
+
+    Subclass it and implement the four methods below, or use :class:`DiscWorkspace` or
+    :class:`BoxWorkspace`. Set the attribute ``margin`` to the conditioning margin the workspace
+    was built for: the compliance kit checks that every sample is that well conditioned
+    (:meth:`pmcal.KinematicModel.conditioning`) and shares one assembly mode.
+    """
+
+    #: The minimum conditioning index of the usable poses (dimensionless).
+    margin: float = 0.0
+
+    @abstractmethod
+    def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """``n`` candidate poses drawn in the workspace, shape ``(n, m)``."""
+
+    @abstractmethod
+    def contains(self, poses) -> np.ndarray:
+        """Boolean mask ``(N,)`` of usable poses."""
+
+    @abstractmethod
+    def grid(self, n: int) -> np.ndarray:
+        """About ``n`` deterministic evaluation poses covering the workspace."""
+
+    @abstractmethod
+    def describe(self) -> dict[str, Any]:
+        """JSON-ready description (at least ``type`` and ``margin``)."""
+
+
+@dataclass(frozen=True)
+class DiscWorkspace(Workspace):
+    """A disc in the plane of two pose coordinates.
+
+    Parameters
+    ----------
+    center : tuple of float
+        Centre (m).
+    radius : float
+        Radius (m).
+    margin : float
+        Conditioning margin it was built for.
+    """
+
+    center: tuple[float, float]
+    radius: float
+    margin: float = 0.0
+
+    def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """Uniform samples in the disc."""
+        rho = self.radius * np.sqrt(rng.uniform(0.0, 1.0, n))
+        t = rng.uniform(0.0, 2 * np.pi, n)
+        return np.column_stack([self.center[0] + rho * np.cos(t), self.center[1] + rho * np.sin(t)])
+
+    def contains(self, poses) -> np.ndarray:
+        """Poses at most one radius from the centre (with a 1e-12 m tolerance)."""
+        p = np.atleast_2d(np.asarray(poses, dtype=float))
+        return np.hypot(p[:, 0] - self.center[0], p[:, 1] - self.center[1]) <= self.radius * (1 + 1e-12)
+
+    def grid(self, n: int) -> np.ndarray:
+        """Square-grid points inside the disc, about ``n`` of them."""
+        k = max(3, int(np.ceil(np.sqrt(n * 4 / np.pi))))
+        u = np.linspace(-self.radius, self.radius, k)
+        X, Y = np.meshgrid(u, u)
+        keep = X**2 + Y**2 <= self.radius**2
+        return np.column_stack([X[keep] + self.center[0], Y[keep] + self.center[1]])
+
+    def describe(self) -> dict[str, Any]:
+        """``{"type": "disc", "center": [x, y], "radius": r, "margin": m}`` in metres."""
+        return {"type": "disc", "center": list(map(float, self.center)), "radius": float(self.radius), "margin": self.margin}
+
+
+class BoxWorkspace(Workspace):
+    """A box of pose coordinates, restricted to the poses that are usable for a model.
+
+    The box is a product of intervals of the pose coordinates (position in m, orientation in
+    rad). A pose of the box is usable when every leg reaches it in the working mode, the
+    conditioning index (:meth:`pmcal.KinematicModel.conditioning`, angle columns homogenised by
+    the spec's ``characteristic_length``) is at least ``margin``, and its assembly mode is that
+    of the ``reference`` pose (:meth:`pmcal.KinematicModel.usable`). Samples are drawn uniformly
+    over the usable part of the box by rejection; the evaluation grid is a scrambled Halton set
+    filtered the same way. The typical use, in a plugin's ``workspace(model, margin)``::
+
+        return pmcal.BoxWorkspace(model, lower=(-0.1, -0.1, -0.3), upper=(0.1, 0.1, 0.3), margin=margin)
+
+    Subclasses may override ``_usable(poses)`` (a mask over poses already inside the box) and
+    ``_assembly_sign(pose)`` with faster or stricter tests (leg length limits, joint angles).
+
+    Parameters
+    ----------
+    model : pmcal.KinematicModel
+        The mechanism's model.
+    lower, upper : sequence of float
+        Bounds of the box, one per pose coordinate in the spec's order and units (m or rad);
+        inclusive.
+    margin : float
+        Minimum conditioning index, in ``[0, 1)``.
+    params : pmcal.ParameterSet, optional
+        The parameters the workspace is built for; default the model's nominal ones.
+    reference : sequence of float, optional
+        A pose whose assembly mode every usable pose shares; default the spec's ``home``. It
+        must itself be usable.
+
+    Raises
+    ------
+    WorkspaceError
+        On bounds of the wrong count or not increasing, a margin outside ``[0, 1)``, or a
+        reference pose that is not usable (the message gives its conditioning index).
+    """
+
+    def __init__(
+        self,
+        model: KinematicModel,
+        lower: Sequence[float],
+        upper: Sequence[float],
+        margin: float = 0.0,
+        *,
+        params: ParameterSet | None = None,
+        reference: Sequence[float] | None = None,
+    ):
+        # The spec, not the model, is kept across pickling (a model pickles its workspaces).
+        self._model: KinematicModel | None = model
+        self._spec = model.spec
+        self.name = model.name
+        self.pose_names = tuple(model.pose_names)
+        self.units = tuple(c.unit for c in model.spec.pose)
+        self.params = model.nominal if params is None else params
+        self.lower = np.array(lower, dtype=float)
+        self.upper = np.array(upper, dtype=float)
+        m = len(self.pose_names)
+        if self.lower.shape != (m,) or self.upper.shape != (m,) or not np.all(self.upper > self.lower):
+            raise WorkspaceError(
+                f"{self.name}: box bounds must be {m} increasing (lower, upper) pairs for "
+                f"{list(self.pose_names)} (units {list(self.units)}), got {list(lower)}, {list(upper)}"
+            )
+        self.margin = float(margin)
+        if not 0.0 <= self.margin < 1.0:
+            raise WorkspaceError(f"{self.name}: the conditioning margin must be in [0, 1), got {margin}")
+        ref = model.spec.home if reference is None else reference
+        if ref is None:
+            ref = 0.5 * (self.lower + self.upper)
+        self.reference = np.array(ref, dtype=float)
+        if not hasattr(self, "characteristic_length"):  # a subclass may have set its own
+            self.characteristic_length = model.spec.characteristic_length
+        self._fraction: float | None = None
+        self._sign: float | None = None  # no assembly-mode test while the reference's sign is computed
+        self._sign = self._assembly_sign(self.reference)
+        if not self.contains(self.reference[None, :])[0]:
+            cond = float(self.conditioning(self.reference[None, :])[0])
+            raise WorkspaceError(
+                f"{self.name}: the reference pose {self.reference.tolist()} is not usable for margin "
+                f"{self.margin} (in the box: {bool(self.in_box(self.reference)[0])}, conditioning index "
+                f"{cond:.3g}); lower the margin or choose another reference pose"
+            )
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        state["_model"] = None  # rebuilt from the spec on demand
+        return state
+
+    @property
+    def model(self) -> KinematicModel:
+        """The model the workspace tests usability with (rebuilt from the spec after unpickling)."""
+        if self._model is None:
+            from ._model import build_model
+
+            self._model = build_model(self._spec)
+        return self._model
+
+    # -- the predicate ---------------------------------------------------------------------------
+    def _as_poses(self, poses) -> np.ndarray:
+        from ._model import _as_poses
+
+        return _as_poses(poses, len(self.pose_names), self.pose_names)
+
+    def _assembly_sign(self, pose: np.ndarray) -> float | None:
+        """Assembly-mode label of ``pose`` (the sign of ``det df/dr``; None if not square)."""
+        if self.model.n_legs != self.model.n_pose:
+            return None
+        return self.model.assembly_sign(pose, self.params)
+
+    def _usable(self, poses: np.ndarray) -> np.ndarray:
+        """Mask of the usable poses among poses inside the box."""
+        return self.model.usable(poses, self.params, self.margin, sign=self._sign)
+
+    def conditioning(self, poses) -> np.ndarray:
+        """Conditioning index (dimensionless, in ``[0, 1]``) at N poses."""
+        return self.model.conditioning(self._as_poses(poses), self.params)
+
+    def in_box(self, poses) -> np.ndarray:
+        """Mask ``(N,)`` of poses inside the box (inclusive, 1e-12 relative tolerance)."""
+        p = self._as_poses(poses)
+        tol = _BOX_RTOL * np.maximum(np.abs(self.lower), np.abs(self.upper))
+        return np.all((p >= self.lower - tol) & (p <= self.upper + tol), axis=1)
+
+    def contains(self, poses) -> np.ndarray:
+        """Mask ``(N,)`` of usable poses: inside the box and usable."""
+        p = self._as_poses(poses)
+        out = self.in_box(p)
+        idx = np.flatnonzero(out)
+        if idx.size:
+            out[idx] = self._usable(p[idx])
+        return out
+
+    # -- sampling --------------------------------------------------------------------------------
+    def _uniform_box(self, u: np.ndarray) -> np.ndarray:
+        return self.lower + u * (self.upper - self.lower)
+
+    def usable_fraction(self, n: int = 100_000) -> float:
+        """Fraction of the box that is usable, estimated on ``n`` scrambled Halton points."""
+        halton = qmc.Halton(d=len(self.pose_names), scramble=True, seed=GRID_SEED)
+        return float(self.contains(self._uniform_box(halton.random(n))).mean())
+
+    def _acceptance(self) -> float:
+        if self._fraction is None:
+            self._fraction = max(self.usable_fraction(4096), 1e-3)
+        return self._fraction
+
+    def _filtered(self, n: int, draw, what: str) -> np.ndarray:
+        """The first ``n`` usable rows of batches ``draw(size)`` of unit-cube points."""
+        n = int(n)
+        m = len(self.pose_names)
+        if n <= 0:
+            return np.empty((0, m))
+        acc = self._acceptance()
+        chunks: list[np.ndarray] = []
+        have = 0
+        for _ in range(100):
+            cand = self._uniform_box(draw(int(np.ceil(1.1 * (n - have) / acc)) + 16))
+            good = cand[self.contains(cand)]
+            chunks.append(good)
+            have += good.shape[0]
+            if have >= n:
+                return np.concatenate(chunks)[:n]
+        raise WorkspaceError(f"{self.name}: {what} found {have} of {n} usable poses (the workspace is almost empty)")
+
+    def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """Exactly ``n`` poses drawn uniformly in the usable workspace, shape ``(n, m)``.
+
+        Rejection sampling from the uniform distribution on the box, in vectorised batches; the
+        result depends only on the state of ``rng`` (seed it for reproducible draws).
+
+        Raises
+        ------
+        WorkspaceError
+            If too few candidates are accepted (the workspace is almost empty).
+        """
+        m = len(self.pose_names)
+        return self._filtered(n, lambda size: rng.uniform(0.0, 1.0, (size, m)), "rejection sampling")
+
+    def grid(self, n: int) -> np.ndarray:
+        """``n`` deterministic evaluation poses: the first usable points of a scrambled Halton set.
+
+        The Halton sequence (scipy.stats.qmc, seed :data:`GRID_SEED`) covers the box evenly; its
+        points are taken in order and filtered by :meth:`contains`, so ``grid(n)`` is the first
+        ``n`` rows of ``grid(n + 1)``.
+        """
+        halton = qmc.Halton(d=len(self.pose_names), scramble=True, seed=GRID_SEED)
+        return self._filtered(n, halton.random, "the grid")
+
+    def describe(self) -> dict[str, Any]:
+        """JSON-ready description of the box (SI units).
+
+        Returns
+        -------
+        dict
+            ``type`` ("box"), ``bounds`` (``{coordinate: [lower, upper]}`` in m or rad),
+            ``units``, ``margin``, ``conditioning`` (how the index is computed),
+            ``characteristic_length`` (m, or None), ``reference`` (the pose fixing the assembly
+            mode) and ``usable_fraction`` (of the box, on 4096 Halton points).
+        """
+        names = self.pose_names
+        homogenised = ", orientation columns divided by characteristic_length" if self.characteristic_length else ""
+        return {
+            "type": "box",
+            "bounds": {n: [float(lo), float(hi)] for n, lo, hi in zip(names, self.lower, self.upper)},
+            "units": dict(zip(names, self.units)),
+            "margin": self.margin,
+            "conditioning": "inverse condition number of dq/dr" + homogenised,
+            "characteristic_length": self.characteristic_length,
+            "reference": self.reference.tolist(),
+            "usable_fraction": round(self._acceptance(), 4),
+        }
+
+
+def inscribed_radius(
+    model: KinematicModel,
+    params: ParameterSet,
+    center,
+    margin: float,
+    *,
+    directions: int = 180,
+    r_max: float = 3.0,
+    step: float = 0.02,
+    tol: float = 1e-7,
+) -> float:
+    """Radius of the largest disc about ``center`` in which every pose is usable.
+
+    Usable: every leg reaches it in the working mode, the conditioning index is at least
+    ``margin`` (and positive), and the assembly mode is that of the centre. Found by marching
+    along ``directions`` rays from the centre and bisecting the first unusable step to ``tol``.
+    Returns 0 when the centre itself is unusable.
+    """
+    c = np.asarray(center, dtype=float)
+    if not model.usable(c[None, :], params, margin, reference=c)[0]:
+        return 0.0
+    sign = model.assembly_sign(c, params)
+
+    def ray_distances(t: np.ndarray) -> np.ndarray:
+        u = np.column_stack([np.cos(t), np.sin(t)])
+        radii = np.arange(step, r_max + step, step)
+        pts = c + (radii[None, :, None] * u[:, None, :]).reshape(-1, 2)
+        good = model.usable(pts, params, margin, sign=sign).reshape(t.size, radii.size)
+        first_bad = np.where(good.all(axis=1), radii.size, np.argmin(good, axis=1))
+        lo = np.where(first_bad > 0, radii[np.maximum(first_bad - 1, 0)], 0.0)
+        hi = np.where(first_bad < radii.size, radii[np.minimum(first_bad, radii.size - 1)], np.inf)
+        out = np.full(t.size, float(r_max))
+        fin = np.isfinite(hi)
+        lo, hi, uf = lo[fin], hi[fin], u[fin]
+        while lo.size and (hi - lo).max() > tol:
+            mid = 0.5 * (lo + hi)
+            ok = model.usable(c + mid[:, None] * uf, params, margin, sign=sign)
+            lo = np.where(ok, mid, lo)
+            hi = np.where(ok, hi, mid)
+        out[fin] = lo
+        return out
+
+    t = np.linspace(0.0, 2 * np.pi, directions, endpoint=False)
+    dist = ray_distances(t)
+    # refine between rays around the few shortest ones (the minimum may fall between rays)
+    dt = 2 * np.pi / directions
+    best = float(dist.min())
+    for i in np.argsort(dist)[:4]:
+        fine = t[i] + np.linspace(-dt, dt, 41)
+        best = min(best, float(ray_distances(fine).min()))
+    return best
+
+
+def maximal_inscribed_disc(
+    model: KinematicModel,
+    params: ParameterSet,
+    margin: float,
+    *,
+    axis_point=(0.0, 0.0),
+    axis_direction=(0.0, 1.0),
+    span: tuple[float, float] = (0.0, 3.0),
+    coarse: int = 21,
+    directions: int = 180,
+    r_max: float = 3.0,
+) -> DiscWorkspace:
+    """The maximal inscribed workspace (MIW): the largest usable disc centred on an axis.
+
+    The centre moves along ``axis_point + s * axis_direction`` for ``s`` in ``span`` (m); the
+    radius at each centre is :func:`inscribed_radius`, searched up to ``r_max`` (m). A coarse
+    scan of ``coarse`` centres is refined by golden-section search around the best.
+
+    Raises
+    ------
+    WorkspaceError
+        When no centre on the axis is usable, or when the disc reaches ``r_max``: the usability
+        test (reach, conditioning, assembly mode) does not bound the workspace, e.g. for a cable
+        robot whose limits (cable tension) pmcal does not model; give a fixed
+        :class:`DiscWorkspace` or :class:`BoxWorkspace` then.
+    """
+    p0 = np.asarray(axis_point, float)
+    d = np.asarray(axis_direction, float)
+    d = d / np.linalg.norm(d)
+
+    def radius(s: float) -> float:
+        return inscribed_radius(model, params, p0 + s * d, margin, directions=directions, r_max=r_max)
+
+    ss = np.linspace(span[0], span[1], coarse)
+    rs = np.array([radius(s) for s in ss])
+    if rs.max() <= 0:
+        raise WorkspaceError(
+            f"{model.name}: no usable pose on the symmetry axis for margin {margin}; lower the margin"
+        )
+    i = int(np.argmax(rs))
+    a, b = ss[max(i - 1, 0)], ss[min(i + 1, coarse - 1)]
+    g = (np.sqrt(5) - 1) / 2
+    x1, x2 = b - g * (b - a), a + g * (b - a)
+    f1, f2 = radius(x1), radius(x2)
+    for _ in range(40):
+        if b - a < 1e-6:
+            break
+        if f1 >= f2:
+            b, x2, f2 = x2, x1, f1
+            x1 = b - g * (b - a)
+            f1 = radius(x1)
+        else:
+            a, x1, f1 = x1, x2, f2
+            x2 = a + g * (b - a)
+            f2 = radius(x2)
+    cands = [(rs[i], ss[i]), (f1, x1), (f2, x2)]
+    r_best, s_best = max(cands)
+    c = p0 + s_best * d
+    if r_best >= r_max * (1 - 1e-9):
+        raise WorkspaceError(
+            f"{model.name}: the inscribed disc centred at {c.tolist()} (m) reaches the search limit r_max = {r_max} m: "
+            f"nothing pmcal models (reach, conditioning margin {margin}, assembly mode) bounds the workspace there; "
+            "use a fixed pmcal.DiscWorkspace or pmcal.BoxWorkspace of the region your robot really uses"
+        )
+    return DiscWorkspace((float(c[0]), float(c[1])), float(r_best), float(margin))
