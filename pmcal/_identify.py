@@ -2,9 +2,10 @@
 
 Eq. 5 of the paper: find ``phi`` minimising ``sum_j || q_hat_j - g(r_hat_j, phi) ||^2`` where
 ``g`` is the leg's inverse kinematics, ``r_hat`` the measured poses and ``q_hat`` the measured
-joint readings. Solved by the paper's Gauss-Newton iteration (Eq. 14, computed by a QR-based
-least-squares solve rather than by forming ``(C^T C)^-1``) or by scipy's Levenberg-Marquardt
-with the analytic Jacobian.
+joint readings. :class:`JointSpaceProblem` states these residuals and their Jacobians for a
+batch of data sets; an estimator from :data:`pmcal.ESTIMATORS` (Gauss-Newton, the paper's
+Eq. 14, or Levenberg-Marquardt) minimises them; :mod:`pmcal._covariance` turns the
+linearisation at the solution into covariances.
 
 Errors in variables: the measured pose is noisy too, so the residual of a pose has covariance
 ``S = sigma_q^2 I + G Sigma_r G^T`` (``G = dq/dr``). Ordinary least squares (the paper) ignores
@@ -20,9 +21,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import _covariance
+from ._estimators import Estimator, EstimatorFit, get_estimator
 from ._model import KinematicModel
 from ._types import NoiseModel
-from .exceptions import DataError, IdentifiabilityError, NotFittedError, UnreachablePoseError
+from .exceptions import ConvergenceError, DataError, IdentifiabilityError, NotFittedError, UnreachablePoseError
 
 __all__ = [
     "IdentifiabilityReport",
@@ -32,9 +35,11 @@ __all__ = [
     "identify_batch",
     "predicted_covariance",
     "LegIdentifier",
+    "JointSpaceProblem",
     "METHODS",
 ]
 
+#: The built-in identification methods (the estimator table :data:`pmcal.ESTIMATORS` may hold more).
 METHODS = ("gauss-newton", "levenberg-marquardt")
 
 
@@ -103,7 +108,9 @@ def identifiability(C: np.ndarray, names: Sequence[str], *, cond_limit: float = 
     scaled = C / np.where(zero, 1.0, norms)
     if C.shape[0] == 0:
         s, Vt = np.zeros(n), np.eye(n)
-    else:
+    elif C.shape[0] >= n:  # economy: the triangular factor has the singular values and V (memory linear in rows)
+        _, s, Vt = np.linalg.svd(np.linalg.qr(scaled, mode="r"), full_matrices=False)
+    else:  # fewer rows than parameters: the full V holds the null directions (a small matrix)
         _, s, Vt = np.linalg.svd(scaled, full_matrices=True)
         s = np.concatenate([s, np.zeros(n - s.size)])
     smax = s[0] if s.size and s[0] > 0 else 1.0
@@ -201,62 +208,236 @@ class IdentificationResult:
         return self.x[i * n : (i + 1) * n]
 
 
+
+
 def _noise_vectors(model: KinematicModel, noise: NoiseModel) -> tuple[np.ndarray, float]:
     sp = np.broadcast_to(np.asarray(noise.pose, float), (model.n_pose,)).astype(float)
-    return sp, float(noise.joint)
+    sq = float(noise.joint)
+    if np.any(sp < 0) or sq < 0 or not (np.isfinite(sp).all() and np.isfinite(sq)):
+        raise DataError(f"noise standard deviations must be finite and >= 0, got pose {noise.pose}, joint {noise.joint}")
+    return sp, sq
 
 
-def _embed(a: np.ndarray, free: np.ndarray, size: int) -> np.ndarray:
-    """A stack ``(..., n_free, n_free)`` of matrices over the free parameters, placed among ``size``.
+class JointSpaceProblem:
+    """The joint-space residuals of some legs at measured poses, for a batch of data sets.
 
-    Rows and columns of the fixed parameters are zero.
+    For each of ``T`` data sets (Monte Carlo trials; one for a single identification), the
+    residuals ``q_hat - g(r_hat, phi_k)`` of the legs ``legs`` at ``N`` measured poses, their
+    Jacobian ``C = dq/dphi`` over the free parameters and the errors-in-variables noise
+    covariance ``S`` of each pose's residuals. The unknowns ``z (T, len(legs) * n_free)`` are
+    the free parameters of the legs, leg after leg.
+
+    Parameters
+    ----------
+    model : KinematicModel
+    legs : sequence of int
+        The legs identified together (one for divide and conquer).
+    poses : ndarray, shape (T, N, m)
+        Measured poses.
+    joints : ndarray, shape (T, N, len(legs))
+        The legs' measured joint readings.
+    x0 : ndarray, shape (len(legs), n_params) or (T, len(legs), n_params)
+        Starting values; fixed parameters (``model.fixed``) keep them.
+    noise : NoiseModel
+        The stated measurement noise.
     """
-    out = np.zeros((*a.shape[:-2], size, size))
-    out[..., free[:, None], free[None, :]] = a
-    return out
 
-
-class _Problem:
-    """Residuals, Jacobians and noise covariance of an identification problem."""
-
-    def __init__(self, model, legs, poses, q, noise, weighted):
+    def __init__(self, model: KinematicModel, legs, poses: np.ndarray, joints: np.ndarray, x0: np.ndarray,
+                 noise: NoiseModel):
         self.model = model
-        self.legs = legs
+        self.legs = [int(k) for k in legs]
         self.poses = poses
-        self.q = q
-        self.weighted = weighted
+        self.joints = joints
+        self.n_trials, self.n_poses = poses.shape[0], poses.shape[1]
+        L, n = len(self.legs), model.n_params
+        self.x0 = np.broadcast_to(np.asarray(x0, float), (self.n_trials, L, n))
+        self.free = np.flatnonzero(model.free)
         self.sp, self.sq = _noise_vectors(model, noise)
-        self.n = model.n_params
-        self.N = poses.shape[0]
-        self.L = len(legs)
+        self.noiseless = self.sq == 0 and not np.any(self.sp)
+        self.names = tuple(f"{model.legs[k]}.{model.parameter_names[j]}" for k in self.legs for j in self.free)
 
-    def evaluate(self, x: np.ndarray):
-        """Residuals (N, L), C (N, L, n) per leg, noise covariance S (N, L, L)."""
-        N, L, n = self.N, self.L, self.n
-        e = np.empty((N, L))
-        C = np.empty((N, L, n))
-        G = np.empty((N, L, self.model.n_pose))
-        for i, k in enumerate(self.legs):
-            phi = x[i * n : (i + 1) * n]
-            qp, Ci, Gi = self.model.leg_jacobians(k, self.poses, phi)
-            e[:, i] = self.q[:, i] - qp
-            C[:, i, :] = Ci
-            G[:, i, :] = Gi
-        S = self.sq**2 * np.eye(L)[None] + np.einsum("nim,m,njm->nij", G, self.sp**2, G)
-        return e, C, S
+    def take(self, t: int) -> JointSpaceProblem:
+        """The problem of data set ``t`` alone (a batch of one)."""
+        if self.n_trials == 1:
+            return self
+        other = object.__new__(JointSpaceProblem)
+        other.__dict__.update(self.__dict__)
+        other.poses, other.joints, other.x0 = self.poses[t : t + 1], self.joints[t : t + 1], self.x0[t : t + 1]
+        other.n_trials = 1
+        return other
+
+    @property
+    def n_unknowns(self) -> int:
+        """Number of unknowns per data set."""
+        return len(self.legs) * self.free.size
+
+    def start(self) -> np.ndarray:
+        """The starting unknowns, shape ``(T, p)``."""
+        return self.x0[:, :, self.free].reshape(self.n_trials, -1).copy()
+
+    def full(self, z: np.ndarray) -> np.ndarray:
+        """Every parameter of the legs, ``(T, len(legs), n_params)``, from the unknowns."""
+        x = np.array(self.x0)
+        x[:, :, self.free] = np.asarray(z, float).reshape(self.n_trials, len(self.legs), self.free.size)
+        return x
+
+    def evaluate(self, z: np.ndarray):
+        """Residuals ``e (T, N, L)``, ``C (T, N, L, n_params)``, ``S (T, N, L, L)`` and ``reached (T, N, L)``.
+
+        ``C`` holds every parameter's column; the unknowns are its free ones (``C[..., self.free]``).
+        """
+        T, N, L = self.n_trials, self.n_poses, len(self.legs)
+        x = self.full(z)
+        e = np.empty((T, N, L))
+        C = np.empty((T, N, L, self.model.n_params))
+        G = np.empty((T, N, L, self.model.n_pose))
+        reached = np.empty((T, N, L), bool)
+        for i in range(L):
+            q, ok = self.model._inverse_leg(self.poses, x[:, i], None)
+            Ci, Gi = self.model._jacobians(self.poses, q, x[:, i])
+            e[..., i] = self.joints[..., i] - q
+            C[..., i, :] = Ci
+            G[..., i, :] = Gi
+            reached[..., i] = ok & np.isfinite(Ci).all(axis=-1) & np.isfinite(Gi).all(axis=-1)
+        S = self.sq**2 * np.eye(L) + np.einsum("tnim,m,tnjm->tnij", G, self.sp**2, G)
+        return e, C, S, reached
 
     def stacked(self, C: np.ndarray) -> np.ndarray:
-        """Block-diagonal stacking: (N, L, n) -> (N, L, L*n)."""
-        N, L, n = C.shape
-        A = np.zeros((N, L, L * n))
+        """Block-diagonal stacking of the free columns: ``(T, N, L, n) -> (T, N, L, L * n_free)``."""
+        C = C[..., self.free]
+        T, N, L, nf = C.shape
+        if L == 1:
+            return C
+        A = np.zeros((T, N, L, L * nf))
         for i in range(L):
-            A[:, i, i * n : (i + 1) * n] = C[:, i, :]
+            A[:, :, i, i * nf : (i + 1) * nf] = C[:, :, i, :]
         return A
 
-    def whitener(self, S: np.ndarray) -> np.ndarray:
-        """W (N, L, L) with W S W^T = I (inverse Cholesky factor)."""
+    @staticmethod
+    def whiten(S: np.ndarray, *arrays: np.ndarray) -> list[np.ndarray]:
+        """``Lc^-1 a`` for each array (per-pose vectors ``(..., L)`` or matrices ``(..., L, p)``).
+
+        ``Lc`` is the Cholesky factor of each pose's noise covariance ``S (..., L, L)``.
+        """
+        vector = [a.ndim == S.ndim - 1 for a in arrays]
+        if S.shape[-1] == 1:
+            w = 1.0 / np.sqrt(S[..., 0, 0])
+            return [a * (w[..., None] if v else w[..., None, None]) for a, v in zip(arrays, vector)]
         Lc = np.linalg.cholesky(S)
-        return np.linalg.inv(Lc)
+        return [np.linalg.solve(Lc, a[..., None])[..., 0] if v else np.linalg.solve(Lc, a) for a, v in zip(arrays, vector)]
+
+    def linearize(self, z: np.ndarray, weighted: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(b (T, N L), A (T, N L, p), valid (T,))`` for an estimator (see :mod:`pmcal._estimators`)."""
+        e, C, S, reached = self.evaluate(z)
+        valid = reached.all(axis=(1, 2))
+        A = self.stacked(C)
+        if weighted:
+            e, A = self.whiten(np.where(valid[:, None, None, None], S, np.eye(S.shape[-1])), e, A)
+        T = self.n_trials
+        b = np.where(valid[:, None], e.reshape(T, -1), 0.0)
+        A = np.where(valid[:, None, None], A.reshape(T, -1, self.n_unknowns), 0.0)
+        return b, A, valid
+
+    def unreachable(self, z: np.ndarray, t: int = 0) -> tuple[str, np.ndarray]:
+        """The first leg (name) that cannot reach some measured pose of data set ``t``, and those poses."""
+        reached = self.evaluate(z)[3][t]
+        i = int(np.flatnonzero(~reached.all(axis=0))[0])
+        return self.model.legs[self.legs[i]], np.flatnonzero(~reached[:, i])
+
+
+def _leg_list(model: KinematicModel, legs) -> list[int]:
+    if isinstance(legs, (int, str, np.integer)):  # one leg
+        legs = [legs]
+    return [model.leg_index(k) for k in legs]
+
+
+def _problem(model: KinematicModel, legs, poses, joints, initial, noise: NoiseModel | None) -> JointSpaceProblem:
+    """Validate a batch ``poses (T, N, m)``, ``joints (T, N, L)`` and build its problem."""
+    poses = np.asarray(poses, float)
+    T, N = poses.shape[0], poses.shape[1]
+    n = model.n_params
+    joints = np.asarray(joints, float)
+    if joints.size != T * N * len(legs):
+        raise DataError(
+            f"joint readings must have shape ({N}, {len(legs)}): one per pose and identified leg, got {joints.shape[1:]}"
+        )
+    x0 = np.asarray(initial, float)
+    if x0.size != n * len(legs):
+        raise DataError(f"initial values: expected {len(legs)} x {n} parameters, got {x0.size}")
+    if N < n:
+        names = ", ".join(model.legs[k] for k in legs)
+        raise DataError(
+            f"leg(s) {names}: {N} poses cannot identify {n} parameters per leg; "
+            f"measure at least {n} (two to three times as many is the rule of thumb)"
+        )
+    return JointSpaceProblem(model, legs, poses, joints.reshape(T, N, len(legs)), x0.reshape(len(legs), n),
+                             noise or model.spec.noise)
+
+
+def _check_start(problem: JointSpaceProblem, estimator: Estimator, cond_limit: float) -> IdentifiabilityReport:
+    """Refuse an unreachable pose or an unobservable design before iterating (from data set 0)."""
+    model = problem.model
+    z0 = problem.start()
+    if estimator.weighted and problem.sq == 0:
+        raise DataError(
+            "the weighted estimator needs a positive joint-reading noise (its weights are 1 / variance); "
+            f"got joint sigma {problem.sq}: state the noise, or use ordinary least squares"
+        )
+    first = problem.take(0)
+    b, A, valid = first.linearize(z0[:1], estimator.weighted)
+    if not valid[0]:
+        leg, bad = first.unreachable(z0[:1])
+        raise UnreachablePoseError(
+            f"leg {leg!r} of {model.name} cannot reach measured pose(s) {', '.join(map(str, bad[:5]))} with the "
+            f"starting parameters (first: {dict(zip(model.pose_names, problem.poses[0, bad[0]].tolist()))}, SI units)",
+            leg=leg, indices=bad,
+        )
+    report = identifiability(A[0], problem.names, cond_limit=cond_limit)
+    if not report.identifiable:
+        legs = ", ".join(model.legs[k] for k in problem.legs)
+        kind = "rank deficient" if report.rank < report.n_parameters else "ill conditioned"
+        raise IdentifiabilityError(
+            f"{model.name}, leg(s) {legs}: the identification matrix at {problem.n_poses} poses is {kind}: {report}",
+            report=report,
+        )
+    return report
+
+
+@dataclass(frozen=True)
+class _Solution:
+    """An estimator's fit with everything evaluated at it (batched over data sets)."""
+
+    problem: JointSpaceProblem
+    fit: EstimatorFit
+    x: np.ndarray  # (T, L, n)
+    e: np.ndarray  # (T, N, L)
+    C: np.ndarray  # (T, N, L, n)
+    S: np.ndarray  # (T, N, L, L)
+    cov: np.ndarray  # (T, p_all, p_all), fixed parameters embedded
+    crb: np.ndarray
+    white: np.ndarray  # (T, N, L) noise-whitened residuals
+    valid: np.ndarray  # (T,)
+
+
+def _solve(problem: JointSpaceProblem, estimator: Estimator) -> _Solution:
+    """Run the estimator, then the covariance algebra at its solution."""
+    fit = estimator.fit(problem, problem.start())
+    e, C, S, reached = problem.evaluate(fit.z)
+    valid = reached.all(axis=(1, 2))
+    T, L = problem.n_trials, len(problem.legs)
+    n = problem.model.n_params
+    size = L * n
+    free_all = np.flatnonzero(np.tile(problem.model.free, L))
+    S_safe = np.where(valid[:, None, None, None], S, np.eye(L))
+    if problem.noiseless:  # a stated noise of zero: exact to first order, no covariance to speak of
+        cov = crb = np.zeros((T, size, size))
+        white = np.zeros_like(e)
+    else:
+        A = problem.stacked(np.where(valid[:, None, None, None], C, 0.0))
+        cov, crb = _covariance.estimator_covariance(A, S_safe, estimator.weighted)
+        cov, crb = _covariance.embed(cov, free_all, size), _covariance.embed(crb, free_all, size)
+        white = problem.whiten(S_safe, e)[0]
+    return _Solution(problem, fit, problem.full(fit.z), e, C, S, cov, crb, white, valid)
 
 
 def identify(
@@ -266,7 +447,7 @@ def identify(
     joints,
     initial,
     *,
-    method: str = "gauss-newton",
+    method: str | Estimator = "gauss-newton",
     weighted: bool = False,
     noise: NoiseModel | None = None,
     max_iter: int = 50,
@@ -289,7 +470,9 @@ def identify(
         Measured joint readings of those legs.
     initial : array_like, shape (len(legs), n_params)
         Starting values (usually the nominal parameters).
-    method : {"gauss-newton", "levenberg-marquardt"}
+    method : str or Estimator
+        A name in :data:`pmcal.ESTIMATORS` (``"gauss-newton"``, ``"levenberg-marquardt"``), or a
+        configured :class:`pmcal.Estimator` (then ``weighted``, ``max_iter`` and ``xtol`` are its own).
     weighted : bool
         Use the errors-in-variables weights ``S^-1`` (generalised least squares).
     noise : NoiseModel, optional
@@ -300,159 +483,73 @@ def identify(
     cond_limit : float
         Refuse problems whose column-scaled condition number exceeds this.
 
+    Returns
+    -------
+    IdentificationResult
+
     Raises
     ------
     IdentifiabilityError
         When the design leaves a parameter combination unobservable (the report names it).
     UnreachablePoseError
-        When a measured pose is out of a leg's reach for the current estimate.
+        When a measured pose is out of a leg's reach for the starting parameters.
+    ConvergenceError
+        When the iteration diverges (leaves the region where every leg reaches every measured pose).
     DataError
         On inconsistent shapes or too few poses.
     """
-    if method not in METHODS:
-        raise DataError(f"unknown identification method {method!r}; choose one of {list(METHODS)}")
-    if isinstance(legs, (int, str, np.integer)):  # one leg
-        legs = [legs]
-    legs = [model.leg_index(k) for k in legs]
+    estimator = get_estimator(method, weighted=weighted, max_iter=max_iter, xtol=xtol)
+    legs = _leg_list(model, legs)
     poses = np.asarray(poses, float)
     if poses.ndim != 2 or poses.shape[1] != model.n_pose:
         raise DataError(f"poses must have shape (N, {model.n_pose}) {list(model.pose_names)}, got {poses.shape}")
-    joints = np.asarray(joints, float)
-    if joints.size != poses.shape[0] * len(legs):
-        raise DataError(
-            f"joint readings must have shape ({poses.shape[0]}, {len(legs)}): one per pose and identified leg, "
-            f"got {joints.shape}"
+    problem = _problem(model, legs, poses[None], np.asarray(joints, float)[None], initial, noise)
+    _check_start(problem, estimator, cond_limit)
+    sol = _solve(problem, estimator)
+    if not sol.valid[0]:
+        moved = float(np.abs(sol.x[0] - problem.x0[0]).max())
+        raise ConvergenceError(
+            f"{model.name}, leg(s) {', '.join(model.legs[k] for k in legs)}: the identification diverged "
+            f"({sol.fit.status[0]}; the parameters moved by up to {moved:.3g} from their starting values, SI units): "
+            "check the measurements (units, swapped or reversed joint readings, outliers) and the starting parameters"
         )
-    joints = joints.reshape(poses.shape[0], len(legs))
-    x0 = np.asarray(initial, float).reshape(-1)
-    n = model.n_params
-    if x0.size != n * len(legs):
-        raise DataError(f"initial values: expected {len(legs)} x {n} parameters, got {x0.size}")
-    if poses.shape[0] < n:
-        names = ", ".join(model.legs[k] for k in legs)
-        raise DataError(
-            f"leg(s) {names}: {poses.shape[0]} poses cannot identify {n} parameters per leg; "
-            f"measure at least {n} (two to three times as many is the rule of thumb)"
-        )
-    noise = noise or model.spec.noise
-    sp, sq = _noise_vectors(model, noise)
-    if np.any(sp < 0) or sq < 0:
-        raise DataError(f"noise standard deviations must be >= 0, got pose {noise.pose}, joint {noise.joint}")
-    noiseless = sq == 0 and not np.any(sp)
-    if weighted and sq == 0:
-        raise DataError(
-            "the weighted estimator needs a positive joint-reading noise (its weights are 1 / variance); "
-            f"got joint sigma {sq}: state the noise, or use ordinary least squares"
-        )
-    prob = _Problem(model, legs, poses, joints, noise, weighted)
-    all_names = tuple(f"{model.legs[k]}.{p}" for k in legs for p in model.parameter_names)
-    # fixed parameters (model.fixed) keep their initial values: the unknowns z are the free entries of x
-    free = np.flatnonzero(np.tile(model.free, len(legs)))
-    names = tuple(all_names[i] for i in free)
+    return _result(sol, estimator, cond_limit)
 
-    def full(z):
-        x = x0.copy()
-        x[free] = z
-        return x
 
-    def linear_system(z):
-        e, C, S = prob.evaluate(full(z))
-        A = prob.stacked(C)[:, :, free]
-        if weighted:
-            W = prob.whitener(S)
-            return np.einsum("nij,nj->ni", W, e).reshape(-1), np.einsum("nij,njk->nik", W, A).reshape(-1, z.size), (e, C, S, A)
-        return e.reshape(-1), A.reshape(-1, z.size), (e, C, S, A)
-
-    # refuse an unobservable design before iterating
-    _, A0, _ = linear_system(x0[free])
-    report = identifiability(A0, names, cond_limit=cond_limit)
-    if not report.identifiable:
-        raise IdentifiabilityError(
-            f"{model.name}, leg(s) {', '.join(model.legs[k] for k in legs)}: the identification "
-            f"matrix at {poses.shape[0]} poses is {'rank deficient' if report.rank < report.n_parameters else 'ill conditioned'}: {report}",
-            report=report,
-        )
-
-    x = x0[free].copy()
-    status, success, it = "maximum number of iterations reached", False, 0
-    if method == "gauss-newton":
-        for it in range(1, max_iter + 1):  # noqa: B007 (the count is reported)
-            b, A, _ = linear_system(x)
-            step = np.linalg.lstsq(A, b, rcond=None)[0]
-            if not np.isfinite(step).all():
-                status = "diverged: non-finite Gauss-Newton step"
-                break
-            x = x + step
-            if np.linalg.norm(step) <= xtol * (1.0 + np.linalg.norm(x)):
-                status, success = f"converged: step below xtol={xtol:g}", True
-                break
-    else:
-        from scipy.optimize import least_squares
-
-        def fun(xx):
-            return linear_system(xx)[0]
-
-        def jac(xx):
-            return -linear_system(xx)[1]
-
-        sol = least_squares(fun, x, jac=jac, method="lm", xtol=xtol, ftol=1e-15, gtol=1e-15, max_nfev=max_iter * 10)
-        x, it, success = sol.x, int(sol.nfev), bool(sol.success)
-        status = ("converged: " if success else "not converged: ") + str(sol.message)
-
-    b, A, (e, C, S, Ast) = linear_system(x)
-    N, L = e.shape
-    report = identifiability(A, names, cond_limit=cond_limit)
-    if noiseless:
-        # a stated noise of zero: the estimate is exact to first order, no covariance to speak of
-        cov = crb = np.zeros((x.size, x.size))
-        std = np.zeros(x.size)
-        corr = np.full((x.size, x.size), np.nan)
-        white = np.zeros_like(e)
-    else:
-        W = prob.whitener(S)
-        Aw = np.einsum("nij,njk->nik", W, Ast).reshape(-1, x.size)
-        crb = np.linalg.inv(Aw.T @ Aw)
-        if weighted:
-            cov = crb
-        else:
-            Araw = Ast.reshape(-1, x.size)
-            H = np.linalg.inv(Araw.T @ Araw)
-            # sandwich: H A^T S A H with S block diagonal per pose
-            meat = np.einsum("nip,nij,njq->pq", Ast, S, Ast)
-            cov = H @ meat @ H
-        std = np.sqrt(np.diag(cov))
-        corr = cov / np.outer(std, std)
-        white = np.einsum("nij,nj->ni", W, e)
-    dof = max(N * L - x.size, 1)
-    chi2 = float("nan") if noiseless else float((white**2).sum() / dof)
-    outliers = np.flatnonzero(np.abs(white).max(axis=1) > 4.0)
-    regressor_shape = (N * L, x.size)
-    if free.size < x0.size:  # back to every parameter: fixed ones have no variance
-        cov, crb, corr = (_embed(a, free, x0.size) for a in (cov, crb, corr))
-        std = np.sqrt(np.diag(cov))
-    x = full(x)
+def _result(sol: _Solution, estimator: Estimator, cond_limit: float, t: int = 0) -> IdentificationResult:
+    """The :class:`IdentificationResult` of data set ``t`` of a solution."""
+    problem, model = sol.problem, sol.problem.model
+    N, L = problem.n_poses, len(problem.legs)
+    b, A, _ = problem.take(t).linearize(sol.fit.z[t : t + 1], estimator.weighted)
+    report = identifiability(A[0], problem.names, cond_limit=cond_limit)
+    cov, crb = sol.cov[t], sol.crb[t]
+    std = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    corr = np.full(cov.shape, np.nan) if problem.noiseless else _covariance.correlation(cov)
+    dof = max(N * L - problem.n_unknowns, 1)
+    white = sol.white[t]
+    chi2 = float("nan") if problem.noiseless else float((white**2).sum() / dof)
     return IdentificationResult(
-        legs=tuple(model.legs[k] for k in legs),
-        parameter_names=all_names,
-        x=x,
-        x0=x0,
+        legs=tuple(model.legs[k] for k in problem.legs),
+        parameter_names=tuple(f"{model.legs[k]}.{p}" for k in problem.legs for p in model.parameter_names),
+        x=sol.x[t].reshape(-1),
+        x0=problem.x0[t].reshape(-1),
         cov=cov,
         std=std,
         corr=corr,
         crb=crb,
-        success=success,
-        status=status,
-        iterations=it,
-        cost=0.5 * float(b @ b),
-        residuals=e,
+        success=bool(sol.fit.success[t]),
+        status=sol.fit.status[t],
+        iterations=int(sol.fit.iterations[t]),
+        cost=0.5 * float(b[0] @ b[0]),
+        residuals=sol.e[t],
         chi2_dof=chi2,
-        outliers=outliers,
+        outliers=np.flatnonzero(np.abs(white).max(axis=1) > 4.0),
         identifiability=report,
         n_poses=N,
-        regressor_shape=regressor_shape,
-        method=method,
-        weighted=weighted,
-        C=C,
+        regressor_shape=(N * L, problem.n_unknowns),
+        method=estimator.name,
+        weighted=estimator.weighted,
+        C=sol.C[t],
         fixed=tuple(model.fixed),
     )
 
@@ -477,7 +574,7 @@ class LegIdentifier:
         Everything else.
     """
 
-    def __init__(self, model: KinematicModel, leg: int | str, *, method: str = "gauss-newton",
+    def __init__(self, model: KinematicModel, leg: int | str, *, method: str | Estimator = "gauss-newton",
                  weighted: bool = False, noise: NoiseModel | None = None, max_iter: int = 50,
                  xtol: float = 1e-12, cond_limit: float = 1e8):
         self.model = model
@@ -516,105 +613,72 @@ class LegIdentifier:
         return self._check().std
 
 
-# re-exported for callers that catch it around identify()
-UnreachablePoseError = UnreachablePoseError
-
-
 def identify_batch(
     model: KinematicModel,
-    leg: int | str,
+    leg: int | str | Sequence[int | str],
     poses,
     joints,
     initial,
     *,
+    method: str | Estimator = "gauss-newton",
     weighted: bool = False,
     noise: NoiseModel | None = None,
     max_iter: int = 50,
     xtol: float = 1e-12,
     cond_limit: float = 1e8,
 ) -> dict[str, np.ndarray]:
-    """Identify one leg in many independent experiments at once (vectorized Gauss-Newton).
+    """Identify one leg (or legs stacked) in many independent experiments at once.
 
-    The same estimator as :func:`identify` for one leg, run on ``T`` data sets together: the
-    leg's Jacobians for every trial are evaluated in one call and the Gauss-Newton steps are
-    solved by a batched QR factorisation. Used by Monte Carlo studies.
+    The same estimator and problem as :func:`identify`, run on ``T`` data sets together: the
+    legs' Jacobians for every data set are evaluated in one call per leg and the estimator
+    iterates on the whole batch (each data set converging on its own). Used by Monte Carlo
+    studies; trial by trial it gives the estimates of :func:`identify`.
 
     Parameters
     ----------
     model : KinematicModel
-    leg : int or str
+    leg : int, str or sequence of them
+        The leg (or the legs identified together).
     poses : array_like, shape (T, N, m)
-        Measured poses of each trial.
-    joints : array_like, shape (T, N)
-        The leg's measured joint readings.
-    initial : array_like, shape (n_params,)
-    weighted, noise, max_iter, xtol, cond_limit
+        Measured poses of each data set.
+    joints : array_like, shape (T, N) or (T, N, len(legs))
+        The legs' measured joint readings.
+    initial : array_like, shape (n_params,) or (len(legs), n_params)
+    method, weighted, noise, max_iter, xtol, cond_limit
         As in :func:`identify`.
 
     Returns
     -------
     dict
-        ``x`` (T, n), ``std`` (T, n), ``crb`` (T, n, n), ``cov`` (T, n, n),
-        ``iterations`` (T,), ``success`` (T,).
+        ``x`` (T, n) (``(T, len(legs) * n)`` for several legs), ``std``, ``crb`` (T, n, n),
+        ``cov`` (T, n, n), ``iterations`` (T,), ``success`` (T,), ``status`` (T,).
 
     Raises
     ------
     IdentifiabilityError
-        When the first trial's identification matrix is rank deficient or ill conditioned.
+        When the first data set's identification matrix is rank deficient or ill conditioned.
     """
-    k = model.leg_index(leg)
+    estimator = get_estimator(method, weighted=weighted, max_iter=max_iter, xtol=xtol)
+    legs = _leg_list(model, leg)
     poses = np.asarray(poses, float)
-    T, N, m = poses.shape
-    joints = np.asarray(joints, float).reshape(T, N)
-    n = model.n_params
-    if N < n:
-        raise DataError(f"leg {model.legs[k]}: {N} poses cannot identify {n} parameters")
-    noise = noise or model.spec.noise
-    sp, sq = _noise_vectors(model, noise)
-    if weighted and sq == 0:
-        raise DataError("the weighted estimator needs a positive joint-reading noise (its weights are 1 / variance)")
-    flat = poses.reshape(T * N, m)
-    x = np.tile(np.asarray(initial, float).reshape(n), (T, 1))
-    active = np.ones(T, bool)
-    iterations = np.zeros(T, int)
-    free = np.flatnonzero(model.free)  # fixed parameters keep their initial values
-
-    def system(x):
-        q, C, G = model.leg_jacobians(k, flat, np.repeat(x, N, axis=0))
-        e = joints - q.reshape(T, N)
-        C = C.reshape(T, N, n)[:, :, free]
-        S = sq**2 + np.einsum("tnm,m->tn", G.reshape(T, N, m) ** 2, sp**2)
-        return e, C, S
-
-    e, C, S = system(x)
-    report = identifiability(C[0], [f"{model.legs[k]}.{model.parameter_names[j]}" for j in free], cond_limit=cond_limit)
-    if not report.identifiable:
-        raise IdentifiabilityError(f"{model.name}, leg {model.legs[k]}: {report}", report=report)
-    for it in range(1, max_iter + 1):
-        w = 1.0 / np.sqrt(S) if weighted else np.ones_like(S)
-        Q, R = np.linalg.qr(C * w[..., None])
-        step = np.linalg.solve(R, np.einsum("tnp,tn->tp", Q, e * w)[..., None])[..., 0]
-        step[~active] = 0.0
-        x[:, free] += step
-        iterations[active] = it
-        active &= ~(np.linalg.norm(step, axis=1) <= xtol * (1.0 + np.linalg.norm(x, axis=1)))
-        if not active.any():
-            break
-        e, C, S = system(x)
-    e, C, S = system(x)
-    if sq == 0 and not np.any(sp):
-        zeros = np.zeros((T, n, n))
-        return {"x": x, "std": np.zeros((T, n)), "crb": zeros, "cov": zeros, "iterations": iterations, "success": ~active}
-    crb = np.linalg.inv(np.einsum("tnp,tn,tnq->tpq", C, 1.0 / S, C))
-    if weighted:
-        cov = crb
-    else:
-        H = np.linalg.inv(np.einsum("tnp,tnq->tpq", C, C))
-        cov = H @ np.einsum("tnp,tn,tnq->tpq", C, S, C) @ H
-    if free.size < n:  # back to every parameter: fixed ones have no variance
-        cov, crb = _embed(cov, free, n), _embed(crb, free, n)
-    std = np.sqrt(np.einsum("tpp->tp", cov))
-    return {"x": x, "std": std, "crb": crb, "cov": cov, "iterations": iterations, "success": ~active}
+    if poses.ndim != 3 or poses.shape[2] != model.n_pose:
+        raise DataError(f"poses must have shape (T, N, {model.n_pose}), got {poses.shape}")
+    problem = _problem(model, legs, poses, joints, initial, noise)
+    _check_start(problem, estimator, cond_limit)
+    if estimator.batched:
+        sol = _solve(problem, estimator)
+        x, cov, crb, fit = sol.x.reshape(problem.n_trials, -1), sol.cov, sol.crb, sol.fit
+        iterations, success, status = fit.iterations, fit.success & sol.valid, np.array(fit.status)
+    else:  # an estimator that treats one data set at a time: trial by trial, the same estimator
+        parts = [_solve(problem.take(t), estimator) for t in range(problem.n_trials)]
+        x = np.vstack([s.x.reshape(1, -1) for s in parts])
+        cov, crb = np.concatenate([s.cov for s in parts]), np.concatenate([s.crb for s in parts])
+        iterations = np.concatenate([s.fit.iterations for s in parts])
+        success = np.concatenate([s.fit.success & s.valid for s in parts])
+        status = np.array([s.fit.status[0] for s in parts])
+    std = np.sqrt(np.clip(np.einsum("tpp->tp", cov), 0.0, None))
+    return {"x": x, "std": std, "crb": crb, "cov": cov, "iterations": iterations, "success": success,
+            "status": status}
 
 
 def predicted_covariance(
@@ -654,17 +718,10 @@ def predicted_covariance(
     """
     k = model.leg_index(leg)
     phi = model.nominal.array[k] if params is None else np.asarray(params, float)
-    _, C, G = model.leg_jacobians(k, poses, phi)
-    free = np.flatnonzero(model.free)
-    C = C[:, free]
-    sp, sq = _noise_vectors(model, noise or model.spec.noise)
-    S = sq**2 + (G**2 * sp**2).sum(axis=1)
-    crb = np.linalg.inv(C.T @ (C / S[:, None]))
-    if weighted:
-        cov = crb
-    else:
-        H = np.linalg.inv(C.T @ C)
-        cov = H @ (C.T @ (C * S[:, None])) @ H
-    if free.size < model.n_params:  # fixed parameters: no variance
-        cov, crb = _embed(cov, free, model.n_params), _embed(crb, free, model.n_params)
-    return cov, crb
+    poses = np.asarray(poses, float)
+    q = model.inverse_leg(k, poses, phi)
+    problem = JointSpaceProblem(model, [k], poses[None], q[None, :, None], phi[None], noise or model.spec.noise)
+    _, C, S, _ = problem.evaluate(problem.start())
+    cov, crb = _covariance.estimator_covariance(problem.stacked(C), S, weighted)
+    free = problem.free
+    return _covariance.embed(cov[0], free, model.n_params), _covariance.embed(crb[0], free, model.n_params)

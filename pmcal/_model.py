@@ -16,7 +16,7 @@ import numpy as np
 
 from ._parameters import ParameterSet
 from ._registry import get_mechanism
-from ._symbolic import CompiledLeg, broadcast_columns, compile_leg
+from ._symbolic import CompiledLeg, compile_leg, stack_columns
 from ._types import MechanismSpec
 from .exceptions import ConvergenceError, DataError, UnreachablePoseError
 
@@ -202,6 +202,12 @@ class KinematicModel:
 
     # -- helpers -------------------------------------------------------------------------------
     def _args(self, poses: np.ndarray, phi) -> tuple[list, list]:
+        """Columns of ``poses`` ``(..., N, m)`` and of ``phi``, broadcastable against each other.
+
+        ``phi`` is one leg's parameters: ``(n,)`` for every pose, ``(..., n)`` one vector per
+        leading index of ``poses`` (e.g. per Monte Carlo trial, without copying it per pose), or
+        ``(..., N, n)`` one vector per pose.
+        """
         if isinstance(phi, ParameterSet):
             raise DataError(
                 f"this function of {self.name} takes one leg's parameter array (shape ({self.n_params},) or "
@@ -210,7 +216,10 @@ class KinematicModel:
         phi = np.asarray(phi, dtype=float)
         if phi.shape[-1] != self.n_params:
             raise DataError(f"a leg of {self.name} has {self.n_params} parameters, got {phi.shape[-1]}")
-        return [poses[:, i] for i in range(self.n_pose)], [phi[..., j] for j in range(self.n_params)]
+        r = [poses[..., i] for i in range(self.n_pose)]
+        if phi.ndim == poses.ndim - 1:  # one vector per leading index: broadcast over the poses
+            return r, [phi[..., j, None] for j in range(self.n_params)]
+        return r, [phi[..., j] for j in range(self.n_params)]
 
     def _leg_phi(self, params: ParameterSet | np.ndarray, leg: int) -> np.ndarray:
         if isinstance(params, ParameterSet):
@@ -226,9 +235,12 @@ class KinematicModel:
     def constraint(self, poses, q, phi) -> np.ndarray:
         """``f(r, q, phi)`` of a leg at N poses."""
         poses = _as_poses(poses, self.n_pose)
+        return self._constraint(poses, q, phi)
+
+    def _constraint(self, poses: np.ndarray, q, phi) -> np.ndarray:
         r, p = self._args(poses, phi)
         with np.errstate(all="ignore"):
-            return np.broadcast_to(self.compiled.f(*r, np.asarray(q, float), *p), (poses.shape[0],)).astype(float)
+            return np.broadcast_to(self.compiled.f(*r, np.asarray(q, float), *p), poses.shape[:-1]).astype(float)
 
     def derivatives(self, poses, q, phi) -> LegDerivatives:
         """The constraint and its partial derivatives at N poses.
@@ -241,13 +253,14 @@ class KinematicModel:
         phi : array_like, shape (n_params,) or (N, n_params)
             The leg's parameters.
         """
-        poses = _as_poses(poses, self.n_pose)
-        n = poses.shape[0]
+        return self._derivatives(_as_poses(poses, self.n_pose), q, phi)
+
+    def _derivatives(self, poses: np.ndarray, q, phi) -> LegDerivatives:
         r, p = self._args(poses, phi)
         with np.errstate(all="ignore"):
-            out = broadcast_columns(self.compiled.derivatives(*r, np.asarray(q, float), *p), n)
+            out = stack_columns(self.compiled.derivatives(*r, np.asarray(q, float), *p), poses.shape[:-1])
         k = self.n_params
-        return LegDerivatives(out[:, 0], out[:, 1], out[:, 2 : 2 + k], out[:, 2 + k :])
+        return LegDerivatives(out[..., 0], out[..., 1], out[..., 2 : 2 + k], out[..., 2 + k :])
 
     # -- inverse kinematics ----------------------------------------------------------------------
     def inverse_leg(self, leg: int | str, poses, phi, *, branch: str | None = None) -> np.ndarray:
@@ -272,31 +285,32 @@ class KinematicModel:
         return q
 
     def _inverse_leg(self, poses: np.ndarray, phi, branch: str | None) -> tuple[np.ndarray, np.ndarray]:
+        """Joint readings ``(...,)`` and a reachability mask at poses ``(..., m)`` (any leading shape)."""
         branch = branch or self.spec.working_mode
         r, p = self._args(poses, phi)
-        n = poses.shape[0]
+        shape = poses.shape[:-1]
         with np.errstate(all="ignore"):
             if branch in self.compiled.ik:
-                q = np.broadcast_to(self.compiled.ik[branch](*r, *p), (n,)).astype(float)
+                q = np.broadcast_to(self.compiled.ik[branch](*r, *p), shape).astype(float)
                 ok = np.isfinite(q)
                 q = np.where(ok, q, 0.0)
                 return q, ok
             seed_fn = self.compiled.seeds.get(branch)
-            q = np.broadcast_to(seed_fn(*r, *p), (n,)).astype(float) if seed_fn else np.zeros(n)
+            q = np.broadcast_to(seed_fn(*r, *p), shape).astype(float) if seed_fn else np.zeros(shape)
             return self._newton_q(poses, q, phi)
 
     def _newton_q(self, poses, q, phi) -> tuple[np.ndarray, np.ndarray]:
         q = q.copy()
         done = np.zeros(q.shape, bool)
         for _ in range(self.newton_max_iter):
-            d = self.derivatives(poses, q, phi)
+            d = self._derivatives(poses, q, phi)
             step = d.f / d.f_q
             step = np.where(np.isfinite(step), step, np.nan)
             q = q - np.nan_to_num(step)
             done = np.abs(step) <= self.newton_tol * (1.0 + np.abs(q))
             if done.all():
                 break
-        f = self.constraint(poses, q, phi)
+        f = self._constraint(poses, q, phi)
         ok = done & np.isfinite(q) & np.isfinite(f)
         return np.where(ok, q, 0.0), ok
 
@@ -425,7 +439,7 @@ class KinematicModel:
             q = self.inverse_leg(leg, poses, phi)
         r, p = self._args(poses, phi)
         with np.errstate(all="ignore"):  # f_q = 0 (a type I singularity) gives inf, as the division would
-            return broadcast_columns(self.compiled.jacobian_c(*r, np.asarray(q, float), *p), poses.shape[0])
+            return stack_columns(self.compiled.jacobian_c(*r, np.asarray(q, float), *p), poses.shape[:-1])
 
     def leg_jacobians(self, leg: int | str, poses, phi, q=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Joint reading, ``C = dq/dphi`` and ``G = dq/dr`` of one leg at N poses.
@@ -450,12 +464,16 @@ class KinematicModel:
         poses = _as_poses(poses, self.n_pose)
         if q is None:
             q = self.inverse_leg(leg, poses, phi)
-        q = np.asarray(q, float)
+        C, G = self._jacobians(poses, q, phi)
+        return np.asarray(q, float), C, G
+
+    def _jacobians(self, poses: np.ndarray, q, phi) -> tuple[np.ndarray, np.ndarray]:
+        """``C (..., n_params)`` and ``G (..., m)`` at poses ``(..., m)`` of any leading shape."""
         r, p = self._args(poses, phi)
         with np.errstate(all="ignore"):
-            cg = broadcast_columns(self.compiled.jacobians(*r, q, *p), poses.shape[0])
+            cg = stack_columns(self.compiled.jacobians(*r, np.asarray(q, float), *p), poses.shape[:-1])
         k = self.n_params
-        return q, cg[:, :k], cg[:, k:]
+        return cg[..., :k], cg[..., k:]
 
     def pose_jacobian(self, poses, params: ParameterSet, q=None) -> np.ndarray:
         """Stacked ``G = dq/dr`` of all legs at N poses, shape ``(N, n_legs, m)``."""

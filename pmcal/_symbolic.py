@@ -88,9 +88,14 @@ def compile_leg(spec: MechanismSpec) -> CompiledLeg:
 
 
 
+def stack_columns(values, shape: tuple[int, ...]) -> np.ndarray:
+    """Stack lambdified outputs (arrays or scalars broadcastable to ``shape``) along a last axis."""
+    out = np.empty((*shape, len(values)))
+    for j, v in enumerate(values):
+        out[..., j] = v
+    return out
+
+
 def broadcast_columns(values, n: int) -> np.ndarray:
     """Stack lambdified outputs (arrays or scalars) into an ``(n, len(values))`` float array."""
-    out = np.empty((n, len(values)))
-    for j, v in enumerate(values):
-        out[:, j] = v
-    return out
+    return stack_columns(values, (n,))

@@ -1,0 +1,97 @@
+"""Covariance algebra of the identification: information, Cramér-Rao bound, sandwich, embedding.
+
+One module holds every formula, vectorized over leading batch axes (Monte Carlo trials):
+
+* the identification residuals of a measured pose ``j`` are a block of ``L`` joint-space
+  residuals with Jacobian ``A_j`` (``L x p``) and noise covariance ``S_j`` (``L x L``), the
+  errors-in-variables covariance ``sigma_q^2 I + G_j Sigma_r G_j^T`` (``G = dq/dr``);
+* the **information** of a design is ``M = sum_j A_j^T S_j^-1 A_j`` and the **Cramér-Rao
+  bound** ``M^-1``: the covariance of the best unbiased estimator, which the weighted
+  (generalised) least-squares estimator attains to first order;
+* ordinary least squares has the **sandwich** covariance ``H^-1 (sum_j A_j^T S_j A_j) H^-1``
+  with ``H = sum_j A_j^T A_j``;
+* fixed parameters are **embedded** back with zero rows and columns.
+
+Shapes: ``A (..., N, L, p)``, ``S (..., N, L, L)``; results ``(..., p, p)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["information", "inverse_spd", "cramer_rao", "sandwich", "estimator_covariance", "embed", "correlation"]
+
+
+def inverse_spd(M: np.ndarray) -> np.ndarray:
+    """Inverse of a stack of symmetric positive (semi)definite matrices ``(..., p, p)``.
+
+    The matrix is equilibrated first (``D^-1 M D^-1`` with ``D = sqrt(diag M)``), so parameters
+    in very different units (m, rad, gains) do not limit the accuracy. A singular matrix gives
+    non-finite entries rather than an exception (the caller has checked identifiability).
+    """
+    d = np.sqrt(np.clip(np.einsum("...ii->...i", M), 0.0, None))
+    d = np.where(d > 0, d, 1.0)
+    scale = d[..., :, None] * d[..., None, :]
+    with np.errstate(all="ignore"):
+        try:
+            inv = np.linalg.inv(M / scale)
+        except np.linalg.LinAlgError:
+            inv = np.full(M.shape, np.nan)
+    inv = inv / scale
+    return 0.5 * (inv + np.swapaxes(inv, -1, -2))
+
+
+def information(A: np.ndarray, S: np.ndarray | None = None) -> np.ndarray:
+    """``sum_j A_j^T S_j^-1 A_j`` (``S = I`` when omitted: the unweighted normal matrix)."""
+    if S is None:
+        return np.einsum("...nip,...niq->...pq", A, A)
+    L = np.linalg.cholesky(S)
+    white = np.linalg.solve(L, A)  # L^-1 A_j
+    return np.einsum("...nip,...niq->...pq", white, white)
+
+
+def cramer_rao(A: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """The Cramér-Rao bound ``(sum_j A_j^T S_j^-1 A_j)^-1`` of a design."""
+    return inverse_spd(information(A, S))
+
+
+def sandwich(A: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """Covariance of ordinary least squares under the noise ``S``: ``H^-1 A^T S A H^-1``."""
+    H_inv = inverse_spd(information(A))
+    meat = np.einsum("...nip,...nij,...njq->...pq", A, S, A)
+    return H_inv @ meat @ H_inv
+
+
+def estimator_covariance(A: np.ndarray, S: np.ndarray, weighted: bool) -> tuple[np.ndarray, np.ndarray]:
+    """``(cov, crb)``: the estimator's covariance and the design's Cramér-Rao bound.
+
+    Parameters
+    ----------
+    A : ndarray, shape (..., N, L, p)
+        Identification Jacobian ``dq/dphi`` of the free parameters, per measured pose.
+    S : ndarray, shape (..., N, L, L)
+        Noise covariance of each pose's residuals.
+    weighted : bool
+        The weighted estimator attains the bound; ordinary least squares has the sandwich.
+    """
+    crb = cramer_rao(A, S)
+    return (crb if weighted else sandwich(A, S)), crb
+
+
+def embed(a: np.ndarray, free: np.ndarray, size: int) -> np.ndarray:
+    """A stack ``(..., n_free, n_free)`` of matrices over the free parameters, placed among ``size``.
+
+    Rows and columns of the fixed parameters are zero.
+    """
+    if len(free) == size:
+        return a
+    out = np.zeros((*a.shape[:-2], size, size))
+    out[..., free[:, None], free[None, :]] = a
+    return out
+
+
+def correlation(cov: np.ndarray) -> np.ndarray:
+    """Correlation matrix of a covariance (NaN rows and columns where a variance is zero)."""
+    std = np.sqrt(np.clip(np.einsum("...ii->...i", cov), 0.0, None))
+    with np.errstate(all="ignore"):
+        return cov / (std[..., :, None] * std[..., None, :])
