@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from ._design import DesignResult, exchange_design, exhaustive_design, naive_exchange_design, observability_indices
 from ._evaluation import accuracy, error_sensitivity, positioning_errors, predicted_errors, prediction_matrix
+from ._estimators import ESTIMATORS, Estimator, EstimatorFit, GaussNewton, LevenbergMarquardt, get_estimator, register_estimator
 from ._identify import (
     IdentifiabilityReport,
     IdentificationResult,
@@ -22,13 +23,23 @@ from ._measurements import COMMON, Measurements, MeasurementSource
 from ._model import KinematicModel, LegDerivatives, build_model
 from ._montecarlo import MonteCarloResult, StrategyStatistics, monte_carlo
 from ._parameters import ParameterSet
-from ._pipeline import CalibrationProtocol, CalibrationResult, LegOutcome, SerialExecutor
+from ._pipeline import CalibrationProtocol, CalibrationResult, LegOutcome, Plan, SerialExecutor
+from ._strategies import (
+    STRATEGIES,
+    DesignTask,
+    DivideAndConquer,
+    PooledDivideAndConquer,
+    Strategy,
+    Subproblem,
+    Traditional,
+    get_strategy,
+    register_strategy,
+)
 from ._registry import PluginFailure, PluginInfo, Registry, get_mechanism, get_registry, list_mechanisms
 from ._simulation import VirtualMechanism, disturbed_parameters
 from ._structure import mechanism_graph, mobility
 from ._types import Coordinate, IKBranch, Joint, LegData, LegTemplate, MechanismSpec, NoiseModel, Parameter
 from ._workflow import (
-    CalibrationReport,
     design_plan,
     evaluate_parameters,
     identify_measurements,
@@ -100,12 +111,29 @@ __all__ = [
     "IdentificationResult",
     "IdentifiabilityReport",
     "LegIdentifier",
+    "Estimator",
+    "EstimatorFit",
+    "GaussNewton",
+    "LevenbergMarquardt",
+    "ESTIMATORS",
+    "get_estimator",
+    "register_estimator",
     # protocol, simulation, evaluation
     "COMMON",
     "Measurements",
     "MeasurementSource",
     "CalibrationProtocol",
     "CalibrationResult",
+    "Plan",
+    "Strategy",
+    "DesignTask",
+    "Subproblem",
+    "DivideAndConquer",
+    "PooledDivideAndConquer",
+    "Traditional",
+    "STRATEGIES",
+    "get_strategy",
+    "register_strategy",
     "LegOutcome",
     "SerialExecutor",
     "VirtualMechanism",
@@ -129,7 +157,6 @@ __all__ = [
     "validate_measurements",
     "evaluate_parameters",
     "predicted_error_map",
-    "CalibrationReport",
     # workspaces
     "Workspace",
     "DiscWorkspace",
@@ -155,3 +182,13 @@ __all__ = [
     "PmcalWarning",
     "PluginWarning",
 ]
+
+
+def __getattr__(name: str):
+    if name == "CalibrationReport":  # the file workflow's result is the one result type now
+        from ._deprecation import warn_deprecated
+
+        warn_deprecated("pmcal.CalibrationReport is deprecated: the file workflow returns pmcal.CalibrationResult",
+                        stacklevel=3)
+        return CalibrationResult
+    raise AttributeError(f"module 'pmcal' has no attribute {name!r}")

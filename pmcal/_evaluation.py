@@ -21,6 +21,7 @@ __all__ = [
     "error_sensitivity",
     "prediction_matrix",
     "predicted_errors",
+    "batch_positioning_rms",
 ]
 
 
@@ -51,6 +52,49 @@ def positioning_errors(model: KinematicModel, targets, calibrated: ParameterSet,
     if rot.size:
         out["orientation"] = np.linalg.norm(d[:, rot], axis=1)
     return out
+
+
+def batch_positioning_rms(model: KinematicModel, targets, estimates: np.ndarray,
+                          truths: list[ParameterSet]) -> tuple[np.ndarray, np.ndarray]:
+    """Workspace RMS position (m) and orientation (rad) errors of many calibrations at once.
+
+    For trial ``t``: command the targets with the parameters ``estimates[t]`` (calibrated
+    inverse kinematics, evaluated for every trial in one call per leg), move the real mechanism
+    ``truths[t]`` (one forward-kinematics call when every trial has the same truth), and
+    measure the distance to the targets. A trial whose calibrated model cannot reach some
+    target gets NaN.
+
+    Parameters
+    ----------
+    model : KinematicModel
+    targets : array_like, shape (G, m)
+    estimates : ndarray, shape (T, n_legs, n_params)
+    truths : list of ParameterSet
+        One per trial (the same object for a fixed truth).
+
+    Returns
+    -------
+    rms, rms_orientation : ndarray, shape (T,)
+        NaN orientation errors for a pose without angles.
+    """
+    targets = np.asarray(targets, float)
+    T, G = estimates.shape[0], targets.shape[0]
+    grid = np.broadcast_to(targets, (T, G, model.n_pose))
+    q = np.empty((T, G, model.n_legs))
+    ok = np.ones(T, bool)
+    for k in range(model.n_legs):
+        q[..., k], reached = model._inverse_leg(grid, estimates[:, k], None)
+        ok &= reached.all(axis=1)
+    q[~ok] = model.inverse(targets, model.nominal)  # placeholder commands, NaN results below
+    if all(tr is truths[0] for tr in truths):
+        reached_poses = model.forward(q.reshape(T * G, -1), truths[0], seed=np.tile(targets, (T, 1))).reshape(T, G, -1)
+    else:
+        reached_poses = np.stack([model.forward(q[t], truths[t], seed=targets) for t in range(T)])
+    d = reached_poses - grid
+    rms = np.sqrt(np.mean(np.sum(d[..., position_columns(model)] ** 2, axis=2), axis=1))
+    rot_cols = orientation_columns(model)
+    rot = np.sqrt(np.mean(np.sum(d[..., rot_cols] ** 2, axis=2), axis=1)) if rot_cols.size else np.full(T, np.nan)
+    return np.where(ok, rms, np.nan), np.where(ok, rot, np.nan)
 
 
 def _stats(before: np.ndarray, after: np.ndarray) -> dict[str, float]:

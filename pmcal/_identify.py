@@ -177,6 +177,9 @@ class IdentificationResult:
     fixed : tuple of str
         Parameter names (without the leg) held at their starting values: not identified, zero
         variance (:meth:`pmcal.KinematicModel.with_fixed`).
+    whitened : ndarray, shape (N, n_legs_sel)
+        The residuals whitened by the stated noise (each pose's ``S^-1/2``): about standard
+        normal when the noise model is right; the outlier test compares them with 4.
     """
 
     legs: tuple[str, ...]
@@ -201,6 +204,7 @@ class IdentificationResult:
     weighted: bool
     C: np.ndarray = field(repr=False, default=None)
     fixed: tuple[str, ...] = ()
+    whitened: np.ndarray = field(repr=False, default=None)
 
     def leg_values(self, i: int) -> np.ndarray:
         """Identified parameters of the ``i``-th identified leg."""
@@ -551,6 +555,7 @@ def _result(sol: _Solution, estimator: Estimator, cond_limit: float, t: int = 0)
         weighted=estimator.weighted,
         C=sol.C[t],
         fixed=tuple(model.fixed),
+        whitened=white,
     )
 
 

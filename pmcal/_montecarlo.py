@@ -12,14 +12,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._evaluation import orientation_columns, position_columns, positioning_errors
-from ._identify import identify, identify_batch
-from ._measurements import COMMON
+from ._estimators import Estimator
+from ._evaluation import batch_positioning_rms, orientation_columns
+from ._measurements import Measurements
 from ._model import KinematicModel
 from ._parameters import ParameterSet
-from ._pipeline import STRATEGIES, CalibrationProtocol, SerialExecutor, _stream
+from ._pipeline import STRATEGIES, CalibrationProtocol, Plan, SerialExecutor, _stream
 from ._progress import Progress
 from ._simulation import VirtualMechanism, disturbed_parameters
+from ._strategies import Strategy
 from ._types import NoiseModel
 from .exceptions import DataError
 
@@ -134,127 +135,66 @@ class MonteCarloResult:
         return out
 
 
-def _trial(model: KinematicModel, designs: dict, t: int, cfg: dict, grid) -> dict:
-    """One Monte Carlo trial of every strategy; its randomness comes from (seed, t) alone."""
-    L, n = model.n_legs, model.n_params
-    seed, noise, weighted, pooled = cfg["seed"], cfg["noise"], cfg["weighted"], cfg["pooled"]
-    truth = disturbed_parameters(model, cfg["real_sigma"], _stream(seed, 5, t)) if cfg["real_sigma"] else cfg["real"]
-    sim = VirtualMechanism(model, truth, noise)
-    out = {}
-    for s in cfg["strategies"]:
-        si = STRATEGIES.index(s)  # the noise stream depends on the strategy, not on its position
-        est, std, crb = np.empty((L, n)), np.empty((L, n)), np.empty((L, n))
-        ok = True
-        if s == "traditional":
-            poses = designs[s]["common"]
-            meas = sim.measure(poses, np.full(len(poses), COMMON), _stream(seed, 6, t, si))
-            res = identify(model, range(L), meas.poses, meas.joints, model.nominal.array,
-                           method=cfg["method"], weighted=weighted, noise=noise)
-            est[:], std[:] = res.x.reshape(L, n), res.std.reshape(L, n)
-            crb[:] = np.sqrt(np.diag(res.crb)).reshape(L, n)
-            ok = res.success
+def _trial_measurements(model: KinematicModel, proto: CalibrationProtocol, plan: Plan, trials: list[int],
+                        truths: list[ParameterSet], cfg: dict) -> list[Measurements]:
+    """Every trial's measurements of a plan, drawn from the streams ``(seed, 6, trial, strategy, task)``.
+
+    With fixed real parameters the noise-free readings and reached poses are computed once and
+    only the noise is drawn per trial (the same numbers as simulating each trial on its own).
+    """
+    seed, noise = cfg["seed"], cfg["noise"]
+    stream = proto.strategy.stream
+    parts: list[list[Measurements]] = [[] for _ in trials]
+    for task in plan.tasks:
+        poses = plan.designs[task.name][0]
+        tags = np.full(poses.shape[0], task.tag)
+        seeds = [_stream(seed, 6, t, stream, *task.trial_key) for t in trials]
+        if cfg["real_sigma"]:
+            draws = [VirtualMechanism(model, tr, noise).measure(poses, tags, sd) for tr, sd in zip(truths, seeds)]
         else:
-            parts = [sim.measure(designs[s][leg], np.full(len(designs[s][leg]), k), _stream(seed, 6, t, si, k))
-                     for k, leg in enumerate(model.legs)]
-            for k in range(L):
-                if pooled:
-                    P = np.vstack([p.poses for p in parts])
-                    Q = np.vstack([p.joints for p in parts])[:, [k]]
-                else:
-                    P, Q = parts[k].poses, parts[k].joints[:, [k]]
-                res = identify(model, [k], P, Q, model.nominal.array[[k]], method=cfg["method"],
-                               weighted=weighted, noise=noise)
-                est[k], std[k], crb[k] = res.x, res.std, np.sqrt(np.diag(res.crb))
-                ok &= res.success
-        rms = rot = np.nan
-        if grid is not None:
-            calib = ParameterSet(model.legs, model.parameter_names, est)
-            errs = positioning_errors(model, grid, calib, truth)
-            rms = float(np.sqrt(np.mean(errs["position"] ** 2)))
-            if "orientation" in errs:
-                rot = float(np.sqrt(np.mean(errs["orientation"] ** 2)))
-        out[s] = (est - truth.array, std, crb, ok, rms, rot)
-    return out
+            draws = VirtualMechanism(model, truths[0], noise).measure_many(poses, tags, seeds)
+        for i, m in enumerate(draws):
+            parts[i].append(m)
+    return [Measurements.concatenate(p) for p in parts]
 
 
-def _chunk(model: KinematicModel, designs: dict, trials: range, cfg: dict, grid) -> list[dict]:
-    """Several trials in one task, vectorized across trials where the mathematics allows.
+def _chunk(model: KinematicModel, protocols: dict[str, CalibrationProtocol], plans: dict[str, Plan], trials: range,
+           cfg: dict, grid) -> list[dict]:
+    """Several trials of every strategy in one task, identified together.
 
-    Every trial's measurements are drawn exactly as in :func:`_trial` (same streams); the
-    per-leg Gauss-Newton runs of all trials are solved together by
-    :func:`~pmcal._identify.identify_batch`. The traditional method's ordinary least
-    squares is block diagonal across legs (paper-notes 4), so its stacked solution is the
-    per-leg solution on the common poses; its Cramér-Rao bound, which couples the legs through
-    the shared pose noise, and the weighted traditional estimator are computed stacked.
+    Each strategy's identification problems are solved for all the chunk's trials at once by
+    :meth:`CalibrationProtocol.identify_batch` (the estimator's batched path), and the workspace
+    error of every trial is evaluated in one batched pass.
     """
     trials = list(trials)
-    if len(trials) == 1:
-        return [_trial(model, designs, trials[0], cfg, grid)]
     L, n = model.n_legs, model.n_params
-    seed, noise, weighted, pooled = cfg["seed"], cfg["noise"], cfg["weighted"], cfg["pooled"]
-    truths = [disturbed_parameters(model, cfg["real_sigma"], _stream(seed, 5, t)) if cfg["real_sigma"] else cfg["real"]
-              for t in trials]
+    truths = [disturbed_parameters(model, cfg["real_sigma"], _stream(cfg["seed"], 5, t)) if cfg["real_sigma"]
+              else cfg["real"] for t in trials]
     T = len(trials)
     rows: list[dict] = [{} for _ in trials]
-    for s in cfg["strategies"]:
-        si = STRATEGIES.index(s)  # the noise stream depends on the strategy, not on its position
-        if s == "traditional" and weighted:
-            for i, t in enumerate(trials):
-                rows[i][s] = _trial(model, designs, t, {**cfg, "strategies": (s,)}, grid)[s]
-            continue
-        est, std = np.empty((T, L, n)), np.empty((T, L, n))
+    for name, proto in protocols.items():
+        measured = _trial_measurements(model, proto, plans[name], trials, truths, cfg)
+        est, std, crb = np.empty((T, L, n)), np.empty((T, L, n)), np.empty((T, L, n))
         ok = np.ones(T, bool)
-        crb = np.empty((L, n))
-        if s == "traditional":
-            poses = designs[s]["common"]
-            meas = [VirtualMechanism(model, tr, noise).measure(poses, np.full(len(poses), COMMON), _stream(seed, 6, t, si))
-                    for tr, t in zip(truths, trials)]
-            P = np.stack([m_.poses for m_ in meas])
-            for k in range(L):
-                res = identify_batch(model, k, P, np.stack([m_.joints[:, k] for m_ in meas]), model.nominal.array[k],
-                                     noise=noise)
-                est[:, k], std[:, k], ok = res["x"], res["std"], ok & res["success"]
-            first = identify(model, range(L), meas[0].poses, meas[0].joints, est[0], noise=noise, max_iter=1)
-            crb[:] = np.sqrt(np.diag(first.crb)).reshape(L, n)
-        else:
-            parts = [[VirtualMechanism(model, tr, noise).measure(designs[s][leg], np.full(len(designs[s][leg]), k),
-                                                                 _stream(seed, 6, t, si, k))
-                      for k, leg in enumerate(model.legs)] for tr, t in zip(truths, trials)]
-            for k in range(L):
-                if pooled:
-                    P = np.stack([np.vstack([p.poses for p in tp]) for tp in parts])
-                    Q = np.stack([np.vstack([p.joints for p in tp])[:, k] for tp in parts])
-                else:
-                    P = np.stack([tp[k].poses for tp in parts])
-                    Q = np.stack([tp[k].joints[:, k] for tp in parts])
-                res = identify_batch(model, k, P, Q, model.nominal.array[k], weighted=weighted, noise=noise)
-                est[:, k], std[:, k], ok = res["x"], res["std"], ok & res["success"]
-                crb[k] = np.sqrt(np.diag(res["crb"][0]))
-        rms = np.full(T, np.nan)
-        rot = np.full(T, np.nan)
+        for res in proto.identify_batch(measured).values():
+            legs = list(res["legs"])
+            est[:, legs] = res["x"].reshape(T, len(legs), n)
+            std[:, legs] = res["std"].reshape(T, len(legs), n)
+            crb[:, legs] = np.sqrt(np.clip(np.einsum("tpp->tp", res["crb"]), 0.0, None)).reshape(T, len(legs), n)
+            ok &= res["success"]
+        rms = rot = np.full(T, np.nan)
         if grid is not None:
-            G = len(grid)
-            targets = np.tile(grid, (T, 1))
-            q = np.column_stack([model.inverse_leg(k, targets, np.repeat(est[:, k], G, axis=0)) for k in range(L)])
-            if cfg["real_sigma"]:
-                reached = np.vstack([model.forward(q[i * G : (i + 1) * G], truths[i], seed=grid) for i in range(T)])
-            else:
-                reached = model.forward(q, truths[0], seed=targets)
-            d = np.linalg.norm((reached - targets)[:, position_columns(model)], axis=1).reshape(T, G)
-            rms = np.sqrt(np.mean(d**2, axis=1))
-            if orientation_columns(model).size:
-                a = np.linalg.norm((reached - targets)[:, orientation_columns(model)], axis=1).reshape(T, G)
-                rot = np.sqrt(np.mean(a**2, axis=1))
+            rms, rot = batch_positioning_rms(model, grid, est, truths)
         for i in range(T):
-            rows[i][s] = (est[i] - truths[i].array, std[i], crb, bool(ok[i]), float(rms[i]), float(rot[i]))
+            rows[i][name] = (est[i] - truths[i].array, std[i], crb[i], bool(ok[i]), float(rms[i]), float(rot[i]))
     return rows
 
 
 def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
-                strategies: tuple[str, ...] = STRATEGIES, poses_per_leg: int = 18, noise: NoiseModel | None = None,
-                real: ParameterSet | None = None, real_sigma: float | None = None, weighted: bool = False,
-                pooled: bool = False, criterion: str = "O1", margin: float | None = None,
-                method: str = "gauss-newton", evaluate: bool = True, n_grid: int = 400,
+                strategies: tuple[str | Strategy, ...] = STRATEGIES, poses_per_leg: int = 18,
+                noise: NoiseModel | None = None, real: ParameterSet | None = None, real_sigma: float | None = None,
+                weighted: bool = False, pooled: bool = False, criterion: str = "O1", margin: float | None = None,
+                method: str | Estimator = "gauss-newton", evaluate: bool = True, n_grid: int = 400,
                 n_candidates: int = 2000, executor=None, chunk_size: int | None = None,
                 progress: bool = False) -> MonteCarloResult:
     """Run ``trials`` calibrations per strategy with fresh noise.
@@ -264,9 +204,10 @@ def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
     model : KinematicModel
     trials : int
     seed : int
-    strategies : tuple of str
+    strategies : tuple of str or Strategy
+        Names in :data:`pmcal.STRATEGIES` (or strategies); each is designed once.
     poses_per_leg : int
-        Both strategies measure ``poses_per_leg * n_legs`` poses.
+        Every strategy measures ``poses_per_leg * n_legs`` poses.
     noise : NoiseModel, optional
         True (and stated) noise; default the mechanism's.
     real : ParameterSet, optional
@@ -274,53 +215,58 @@ def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
     real_sigma : float, optional
         If given, every trial draws fresh real parameters: nominal plus this disturbance.
     weighted, pooled, criterion, margin, method, n_candidates
-        As in :class:`~pmcal._pipeline.CalibrationProtocol` (``pooled`` applies to divide and
-        conquer only).
+        As in :class:`~pmcal.CalibrationProtocol` (``pooled`` applies to divide and conquer
+        only). The estimator ``method`` is honoured on every path: trials are identified by
+        its batched path, or one by one when it has none.
     evaluate : bool
         Compute the workspace RMS after calibration on ``n_grid`` points each trial.
     executor : concurrent.futures-style executor, optional
         Runs chunks of trials (default: serially, in this process). The numbers do not
         depend on it: trial ``t`` draws from the stream ``(seed, t)``.
     chunk_size : int, optional
-        Trials per task (default 25), vectorized together; the same on every executor.
+        Trials per task (default 100), identified together; the same on every executor.
     progress : bool
         Draw a progress bar on standard error.
+
+    Returns
+    -------
+    MonteCarloResult
     """
     if int(trials) < 2:
         raise DataError(f"a Monte Carlo study needs at least 2 trials, got {trials}")
     noise = noise or model.spec.noise
-    designs = {}
+    protocols: dict[str, CalibrationProtocol] = {}
     for s in strategies:
+        is_dc = (s.name if isinstance(s, Strategy) else s) == "divide-and-conquer"
         proto = CalibrationProtocol(model, strategy=s, poses_per_leg=poses_per_leg, criterion=criterion,
-                                    pooled=pooled and s == "divide-and-conquer", weighted=weighted,
-                                    margin=margin, n_candidates=n_candidates, noise=noise, seed=seed)
-        designs[s] = proto.design()
+                                    pooled=pooled and is_dc, weighted=weighted, method=method, margin=margin,
+                                    n_candidates=n_candidates, noise=noise, seed=seed)
+        protocols[s.name if isinstance(s, Strategy) else s] = proto
+    plans = {name: proto.plan() for name, proto in protocols.items()}
     grid = proto.workspace.grid(n_grid) if evaluate else None
-    cfg = {"seed": seed, "noise": noise, "weighted": weighted, "pooled": pooled, "method": method,
-           "real_sigma": real_sigma, "real": real or model.default_real or model.nominal,
-           "strategies": tuple(strategies)}
+    cfg = {"seed": seed, "noise": noise, "real_sigma": real_sigma, "real": real or model.default_real or model.nominal}
     # the chunks do not depend on the executor, so every executor computes the same arrays
     executor = executor or SerialExecutor()
-    size = int(chunk_size or 25)
+    size = int(chunk_size or 100)
     chunks = [range(a, min(a + size, trials)) for a in range(0, trials, size)]
     bar = Progress(trials, "monte carlo", enabled=progress)
-    futures = [executor.submit(_chunk, model, designs, c, cfg, grid) for c in chunks]
+    futures = [executor.submit(_chunk, model, protocols, plans, c, cfg, grid) for c in chunks]
     rows: list[dict] = []
     for c, fut in zip(chunks, futures):  # gathered in trial order whatever finishes first
         rows.extend(fut.result())
         bar.update(len(c))
     bar.close()
     out = {}
-    for s in strategies:
+    for s, proto in protocols.items():
         err = np.stack([r[s][0] for r in rows])
         std = np.stack([r[s][1] for r in rows])
         conv = np.array([r[s][3] for r in rows])
         rms = np.array([r[s][4] for r in rows]) if evaluate else np.empty(0)
         rot = np.array([r[s][5] for r in rows]) if evaluate and orientation_columns(model).size else np.empty(0)
-        n_poses = sum(len(v) for v in designs[s].values())
-        out[s] = StrategyStatistics(s, err, std, rows[0][s][2], rms, conv, n_poses, rot)
+        out[s] = StrategyStatistics(s, err, std, rows[0][s][2], rms, conv, len(plans[s].poses), rot)
     settings = {"poses_per_leg": poses_per_leg, "weighted": weighted, "pooled": pooled, "criterion": criterion,
-                "method": method, "noise": {"pose": noise.pose, "joint": noise.joint}, "real_sigma": real_sigma,
-                "grid_points": 0 if grid is None else int(len(grid))}
+                "method": proto.method, "noise": {"pose": noise.pose, "joint": noise.joint}, "real_sigma": real_sigma,
+                "grid_points": 0 if grid is None else int(len(grid)), "batched": proto.estimator.batched,
+                "chunk_size": size}
     return MonteCarloResult(model.name, trials, seed, out, model.parameter_names, model.legs, settings,
                             tuple(model.fixed))

@@ -91,13 +91,23 @@ class VirtualMechanism:
 
     def measure(self, poses: np.ndarray, leg: np.ndarray, seed) -> Measurements:
         """Simulated measurements at the designed poses, noise drawn from ``seed``."""
+        return self.measure_many(poses, leg, [seed])[0]
+
+    def measure_many(self, poses: np.ndarray, leg: np.ndarray, seeds) -> list[Measurements]:
+        """Repeated measurements of the same poses, one per seed (the true poses computed once).
+
+        Each is the same as ``measure(poses, leg, seed)``.
+        """
         poses = np.asarray(poses, float)
         q, true = self.true_poses(poses)
-        rng = np.random.default_rng(as_seed_sequence(seed))
         sp = np.broadcast_to(np.asarray(self.noise.pose, float), (self.model.n_pose,))
-        noisy_r = true + rng.normal(size=true.shape) * sp
-        noisy_q = q + rng.normal(size=q.shape) * float(self.noise.joint)
-        return Measurements(noisy_r, noisy_q, np.asarray(leg, int), "simulation")
+        out = []
+        for seed in seeds:
+            rng = np.random.default_rng(as_seed_sequence(seed))
+            noisy_r = true + rng.normal(size=true.shape) * sp
+            noisy_q = q + rng.normal(size=q.shape) * float(self.noise.joint)
+            out.append(Measurements(noisy_r, noisy_q, np.asarray(leg, int), "simulation"))
+        return out
 
 
 def zero_noise_recovery_error(model: KinematicModel, seed: int = 0) -> float:

@@ -9,22 +9,21 @@ and checks held-out measurements. SI units (m, rad) throughout.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from ._estimators import Estimator
 from ._evaluation import predicted_errors
-from ._identify import METHODS, IdentificationResult, identify
-from ._measurements import COMMON, Measurements
+from ._measurements import Measurements
 from ._model import KinematicModel
 from ._parameters import ParameterSet
-from ._pipeline import STRATEGIES, CalibrationProtocol
+from ._pipeline import CalibrationProtocol, CalibrationResult, _where
+from ._strategies import Strategy, get_strategy
 from ._types import NoiseModel
-from .exceptions import DataError, IdentifiabilityError, UnreachablePoseError, WorkspaceError
+from .exceptions import DataError, UnreachablePoseError, WorkspaceError
 
 __all__ = [
-    "CalibrationReport",
     "design_plan",
     "identify_measurements",
     "evaluate_parameters",
@@ -43,17 +42,11 @@ def _with_nominal(model: KinematicModel, nominal: ParameterSet | None) -> Kinema
     return model if nominal is None else model.with_nominal(nominal)
 
 
-def _where(meas: Measurements, row: int) -> str:
-    if meas.lines is not None:
-        return f"{meas.source}, line {int(meas.lines[row])}"
-    return f"{meas.source}, row {row}"
-
-
 def _pose_text(model: KinematicModel, pose: np.ndarray) -> str:
     return ", ".join(f"{c.name}={float(v)!r} {c.unit}" for c, v in zip(model.spec.pose, pose))
 
 
-def design_plan(model: KinematicModel, *, strategy: str = "divide-and-conquer", poses_per_leg: int = 18,
+def design_plan(model: KinematicModel, *, strategy: str | Strategy = "divide-and-conquer", poses_per_leg: int = 18,
                 criterion: str = "O1", seed: int = 0, nominal: ParameterSet | None = None,
                 margin: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Design the poses to measure and the joint commands that reach them.
@@ -61,11 +54,13 @@ def design_plan(model: KinematicModel, *, strategy: str = "divide-and-conquer", 
     Parameters
     ----------
     model : KinematicModel
-    strategy : {"divide-and-conquer", "traditional"}
-        Per-leg designs (each pose tagged with its leg) or common poses for the stacked matrix.
+    strategy : str or Strategy
+        Per-leg designs (each pose tagged with its leg) or common poses for the stacked matrix
+        (any strategy of :data:`pmcal.STRATEGIES`).
     poses_per_leg : int
         Poses per leg; the traditional strategy designs ``poses_per_leg * n_legs`` common ones.
-    criterion : {"O1", "I"}
+    criterion : str
+        The design criterion (``"O1"``, ``"I"``...).
     seed : int
     nominal : ParameterSet, optional
         The model to design with and command from (e.g. a previous calibration); default the
@@ -82,25 +77,12 @@ def design_plan(model: KinematicModel, *, strategy: str = "divide-and-conquer", 
         Joint commands of the (given) nominal model at the poses.
     """
     work = _with_nominal(model, nominal)
-    designed = CalibrationProtocol(work, strategy=strategy, poses_per_leg=poses_per_leg, criterion=criterion,
-                                   margin=margin, seed=seed).design()
-    if strategy == "traditional":
-        poses = designed["common"]
-        legs = np.full(poses.shape[0], COMMON)
-    else:
-        poses = np.vstack([designed[leg] for leg in model.legs])
-        legs = np.concatenate([np.full(designed[leg].shape[0], k) for k, leg in enumerate(model.legs)])
-    commands = work.inverse(poses, work.nominal)
-    return poses, legs, commands
+    plan = CalibrationProtocol(work, strategy=strategy, poses_per_leg=poses_per_leg, criterion=criterion,
+                               margin=margin, seed=seed).plan()
+    return plan.poses, plan.tags, work.inverse(plan.poses, work.nominal)
 
 
-def _rows(meas: Measurements, strategy: str, pooled: bool, k: int) -> np.ndarray:
-    if strategy == "traditional":
-        return np.arange(len(meas))
-    return meas.rows_for(k, pooled)
-
-
-def validate_measurements(model: KinematicModel, measurements: Measurements, *, strategy: str = "divide-and-conquer",
+def validate_measurements(model: KinematicModel, measurements: Measurements, *, strategy: str | Strategy = "divide-and-conquer",
                           pooled: bool = False, nominal: ParameterSet | None = None,
                           margin: float | None = None) -> None:
     """Check measurements before identifying: workspace, reach and pose counts.
@@ -109,8 +91,10 @@ def validate_measurements(model: KinematicModel, measurements: Measurements, *, 
     ----------
     model : KinematicModel
     measurements : Measurements
-    strategy : {"divide-and-conquer", "traditional"}
+    strategy : str or Strategy
+        Decides which rows each leg is identified from (its own and the common ones, or all).
     pooled : bool
+        Divide and conquer only: every leg uses every row.
     nominal : ParameterSet, optional
         The parameters every leg must reach the poses with; default the plugin's nominal ones.
     margin : float, optional
@@ -130,10 +114,7 @@ def validate_measurements(model: KinematicModel, measurements: Measurements, *, 
     DataError
         A leg with fewer poses than parameters, or a bad strategy.
     """
-    if strategy not in STRATEGIES:
-        raise DataError(f"unknown strategy {strategy!r}; choose one of {list(STRATEGIES)}")
-    if pooled and strategy != "divide-and-conquer":
-        raise DataError("pooling is an option of the divide-and-conquer strategy only")
+    plan = get_strategy(strategy, pooled=pooled)
     if measurements.poses.shape[1] != model.n_pose or measurements.joints.shape[1] != model.n_legs:
         raise DataError(
             f"{measurements.source}: measurements have {measurements.poses.shape[1]} pose coordinates and "
@@ -166,113 +147,21 @@ def validate_measurements(model: KinematicModel, measurements: Measurements, *, 
                 f"({len(exc.indices)} such pose(s))",
                 leg=leg, indices=exc.indices,
             ) from exc
-    n = model.n_params
-    for k, leg in enumerate(model.legs):
-        count = len(_rows(measurements, strategy, pooled, k))
-        if count < n:
-            raise DataError(
-                f"{measurements.source}: leg {leg!r} has {count} pose(s) (its own and common ones) but {n} "
-                f"parameters {list(model.parameter_names)}; measure at least {n} (two to three times as many is "
-                f"the rule of thumb)"
-            )
+    plan.check_rows(model, measurements)
 
 
-@dataclass
-class CalibrationReport:
-    """The outcome of :func:`identify_measurements`.
-
-    Attributes
-    ----------
-    mechanism, strategy, source : str
-    results : dict of str to IdentificationResult
-        Per leg (for the traditional strategy every leg maps to the one stacked result).
-    indices : dict of str to int
-        Position of each leg inside its result.
-    rows : dict of str to ndarray
-        Rows of the measurements each leg was identified from.
-    parameters : ParameterSet
-        The calibrated parameters.
-    nominal : ParameterSet
-        The starting parameters.
-    covariance : ndarray, shape (n_legs * n_params,)*2
-        Block diagonal across legs for divide and conquer.
-    outliers : list of dict
-        Probable outliers (whitened residual above 4): ``leg``, ``row``, ``line``, ``residual``.
-    measurements : Measurements
-    options : dict
-    """
-
-    mechanism: str
-    strategy: str
-    source: str
-    results: dict[str, IdentificationResult]
-    indices: dict[str, int]
-    rows: dict[str, np.ndarray]
-    parameters: ParameterSet
-    nominal: ParameterSet
-    covariance: np.ndarray
-    outliers: list[dict[str, Any]]
-    measurements: Measurements = field(repr=False)
-    options: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def std(self) -> np.ndarray:
-        """Standard errors, shape ``(n_legs, n_params)``."""
-        return np.sqrt(np.clip(np.diag(self.covariance), 0.0, None)).reshape(self.parameters.array.shape)
-
-    @property
-    def success(self) -> bool:
-        """Whether every identification converged."""
-        return all(r.success for r in self.results.values())
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready summary (SI units); outliers are given by file line."""
-        legs = []
-        std = self.std
-        for k, leg in enumerate(self.parameters.legs):
-            res = self.results[leg]
-            i = self.indices[leg]
-            params = [
-                {"name": name, "nominal": float(self.nominal.array[k, j]),
-                 "estimated": float(self.parameters.array[k, j]), "std": float(std[k, j]),
-                 **({"fixed": True} if name in res.fixed else {})}
-                for j, name in enumerate(self.parameters.names)
-            ]
-            resid = res.residuals[:, i]
-            legs.append({
-                "leg": leg,
-                "poses": int(len(self.rows[leg])),
-                "converged": bool(res.success),
-                "iterations": int(res.iterations),
-                "status": res.status,
-                "parameters": params,
-                "identifiability": res.identifiability.as_dict(),
-                "residual_rms": float(np.sqrt(np.mean(resid**2))),
-                "chi2_dof": float(res.chi2_dof),
-                "outliers": [o["line"] for o in self.outliers if o["leg"] == leg],
-            })
-        return {
-            "strategy": self.strategy,
-            "source": self.source,
-            "poses_measured": int(len(self.measurements)),
-            "options": dict(self.options),
-            "legs": legs,
-            "outliers": [dict(o) for o in self.outliers],
-        }
-
-
-def identify_measurements(model: KinematicModel, measurements: Measurements, *, strategy: str = "divide-and-conquer",
-                          weighted: bool = False, pooled: bool = False, nominal: ParameterSet | None = None,
-                          noise: NoiseModel | None = None, margin: float | None = None,
-                          method: str = "gauss-newton") -> CalibrationReport:
+def identify_measurements(model: KinematicModel, measurements: Measurements, *,
+                          strategy: str | Strategy = "divide-and-conquer", weighted: bool = False, pooled: bool = False,
+                          nominal: ParameterSet | None = None, noise: NoiseModel | None = None,
+                          margin: float | None = None, method: str | Estimator = "gauss-newton") -> CalibrationResult:
     """Validate measured data, then identify every leg (or all legs stacked).
 
     Parameters
     ----------
     model : KinematicModel
     measurements : Measurements
-        Typically from :func:`pmcal._io.read_measurements` (with file lines).
-    strategy : {"divide-and-conquer", "traditional"}
+        Typically from :func:`pmcal.read_measurements` (with file lines).
+    strategy : str or Strategy
         Divide and conquer identifies each leg from the rows whose ``leg`` is that leg or
         common; traditional identifies all legs at once from every row.
     weighted : bool
@@ -286,7 +175,13 @@ def identify_measurements(model: KinematicModel, measurements: Measurements, *, 
     margin : float, optional
         Conditioning margin of the usable workspace the poses must lie in (with the
         tolerance described in :func:`validate_measurements`); default the plugin's.
-    method : {"gauss-newton", "levenberg-marquardt"}
+    method : str or Estimator
+        The estimator (:data:`pmcal.ESTIMATORS`).
+
+    Returns
+    -------
+    CalibrationResult
+        With ``source`` the file, ``covariance``, ``outliers`` (by file line, largest first).
 
     Raises
     ------
@@ -295,62 +190,10 @@ def identify_measurements(model: KinematicModel, measurements: Measurements, *, 
     IdentifiabilityError
         When the poses leave a parameter combination unobservable (named in the message).
     """
-    if method not in METHODS:
-        raise DataError(f"unknown identification method {method!r}; choose one of {list(METHODS)}")
-    validate_measurements(model, measurements, strategy=strategy, pooled=pooled, nominal=nominal, margin=margin)
-    initial = nominal if nominal is not None else model.nominal
-    src = measurements.source
-    L, n = model.n_legs, model.n_params
-
-    def run(legs: list[int], rows: np.ndarray) -> IdentificationResult:
-        try:
-            return identify(model, legs, measurements.poses[rows], measurements.joints[np.ix_(rows, legs)],
-                            initial.array[legs], method=method, weighted=weighted, noise=noise)
-        except IdentifiabilityError as exc:
-            raise IdentifiabilityError(f"{src}: {exc}", report=exc.report) from exc
-        except UnreachablePoseError as exc:
-            where = ""
-            if exc.indices is not None and len(exc.indices):
-                where = f", {_where(measurements, int(rows[int(exc.indices[0])]))}"
-            raise UnreachablePoseError(f"{src}{where}: during identification: {exc}", leg=exc.leg,
-                                       indices=exc.indices) from exc
-
-    results: dict[str, IdentificationResult] = {}
-    indices: dict[str, int] = {}
-    rows_of: dict[str, np.ndarray] = {}
-    outliers: list[dict[str, Any]] = []
-    if strategy == "traditional":
-        rows = np.arange(len(measurements))
-        res = run(list(range(L)), rows)
-        values = res.x.reshape(L, n)
-        cov = res.cov
-        for k, leg in enumerate(model.legs):
-            results[leg], indices[leg], rows_of[leg] = res, k, rows
-        for r in res.outliers:
-            worst = int(np.argmax(np.abs(res.residuals[r])))
-            outliers.append(_outlier(measurements, model.legs[worst], int(rows[r]), float(res.residuals[r, worst])))
-    else:
-        values = np.empty((L, n))
-        cov = np.zeros((L * n, L * n))
-        for k, leg in enumerate(model.legs):
-            rows = measurements.rows_for(k, pooled)
-            res = run([k], rows)
-            results[leg], indices[leg], rows_of[leg] = res, 0, rows
-            values[k] = res.x
-            cov[k * n : (k + 1) * n, k * n : (k + 1) * n] = res.cov
-            for r in res.outliers:
-                outliers.append(_outlier(measurements, leg, int(rows[r]), float(res.residuals[r, 0])))
-    params = ParameterSet(model.legs, model.parameter_names, values)
-    options = {"strategy": strategy, "weighted": weighted, "pooled": pooled, "method": method,
-               "margin": model.spec.default_margin if margin is None else float(margin),
-               "noise": {"pose": (noise or model.spec.noise).pose, "joint": (noise or model.spec.noise).joint}}
-    return CalibrationReport(model.name, strategy, src, results, indices, rows_of, params, initial, cov,
-                             outliers, measurements, options)
-
-
-def _outlier(meas: Measurements, leg: str, row: int, residual: float) -> dict[str, Any]:
-    return {"leg": leg, "row": row, "line": None if meas.lines is None else int(meas.lines[row]),
-            "residual": residual}
+    protocol = CalibrationProtocol(model, strategy=strategy, pooled=pooled, weighted=weighted, method=method,
+                                   margin=margin, noise=noise, poses_per_leg=max(18, model.n_params))
+    validate_measurements(model, measurements, strategy=protocol.strategy, nominal=nominal, margin=margin)
+    return protocol.calibrate(measurements, initial=nominal)
 
 
 def predicted_error_map(model: KinematicModel, params: ParameterSet, cov, *, margin: float | None = None,

@@ -76,13 +76,13 @@ def test_compare_flags_a_systematic_error(capsys, monkeypatch):
     # a simulator whose joint readings carry a constant offset: every trial is biased alike
     import pmcal._simulation as simulation
 
-    measure = simulation.VirtualMechanism.measure
+    true_poses = simulation.VirtualMechanism.true_poses
 
-    def biased(self, poses, leg, seed):
-        m = measure(self, poses, leg, seed)
-        return type(m)(m.poses, m.joints + 1e-2, m.leg, m.source)
+    def biased(self, poses):
+        q, reached = true_poses(self, poses)
+        return q + 1e-2, reached
 
-    monkeypatch.setattr(simulation.VirtualMechanism, "measure", biased)
+    monkeypatch.setattr(simulation.VirtualMechanism, "true_poses", biased)
     assert main(["compare", "planar-5r", "--trials", "20", "--no-evaluate", "--quiet"]) == 0
     out = capsys.readouterr().out
     assert "WARNING: systematic errors (|bias z| > 5)" in out and "gamma" in out

@@ -1,0 +1,301 @@
+"""Calibration strategies as objects: which poses are designed for whom, which rows and parameters
+each identification problem uses, and how the task graph is laid out.
+
+A :class:`Strategy` answers three questions for the one orchestrator
+(:class:`pmcal.CalibrationProtocol`):
+
+* :meth:`Strategy.design_tasks`: the pose designs to run (one per leg for divide and conquer,
+  one common design for the traditional method), each with the legs whose identification
+  matrix it optimises and the leg tag its poses carry in :class:`pmcal.Measurements`;
+* :meth:`Strategy.subproblems`: the identification problems to solve from a set of
+  measurements (the rows and the legs of each);
+* :meth:`Strategy.graph`: the protocol's task graph (networkx), built from the two above.
+
+The table :data:`STRATEGIES` maps a name to a strategy; :func:`get_strategy` is the one place a
+name becomes an object. A third party adds a strategy by subclassing :class:`Strategy` and
+calling :func:`register_strategy` (or from a plugin's ``pmcal_strategies`` hook).
+"""
+
+from __future__ import annotations
+
+import zlib
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, ClassVar
+
+import numpy as np
+
+from ._extensions import ExtensionTable
+from ._measurements import COMMON, Measurements
+from .exceptions import DataError
+
+if TYPE_CHECKING:  # pragma: no cover
+    import networkx as nx
+
+    from ._model import KinematicModel
+
+__all__ = [
+    "Strategy",
+    "DesignTask",
+    "Subproblem",
+    "DivideAndConquer",
+    "PooledDivideAndConquer",
+    "Traditional",
+    "STRATEGIES",
+    "get_strategy",
+    "register_strategy",
+]
+
+#: The stream key of common (every-leg) designs and measurements.
+_COMMON_KEY = 10_000
+
+
+@dataclass(frozen=True)
+class DesignTask:
+    """One pose design of a strategy.
+
+    Attributes
+    ----------
+    name : str
+        The task's name in the graph (``"1"`` for leg 1's design, ``"all"`` for common poses).
+    legs : tuple of int
+        The legs whose identification matrix the design optimises (stacked when several).
+    n_poses : int
+        How many poses it designs.
+    tag : int
+        The ``Measurements.leg`` value of its poses: the leg index, or ``COMMON`` (-1).
+    key : int
+        Seed key of the design and of its measurements (independent streams per task).
+    """
+
+    name: str
+    legs: tuple[int, ...]
+    n_poses: int
+    tag: int
+    key: int
+
+    @property
+    def trial_key(self) -> tuple[int, ...]:
+        """The key of its measurements in a Monte Carlo trial (empty for common poses)."""
+        return () if self.tag == COMMON else (self.tag,)
+
+
+@dataclass(frozen=True)
+class Subproblem:
+    """One identification problem of a strategy.
+
+    Attributes
+    ----------
+    name : str
+        Its name in the graph (``"1"``, ``"all"``).
+    legs : tuple of int
+        The legs whose parameters are identified together, from their joint readings.
+    rows : ndarray of int
+        The measurement rows it uses.
+    """
+
+    name: str
+    legs: tuple[int, ...]
+    rows: np.ndarray
+
+
+class Strategy(ABC):
+    """Base class of the calibration strategies.
+
+    A subclass sets :attr:`name`, :attr:`description` and implements :meth:`design_tasks` and
+    :meth:`subproblems`; :meth:`graph` and the measured-number count follow from them.
+    """
+
+    #: The name the table knows the strategy by (``--strategy``).
+    name: ClassVar[str] = ""
+    #: One line for ``--help`` and the docs.
+    description: ClassVar[str] = ""
+    #: Whether every encoder reading at every pose counts as measured (and is used).
+    reads_every_encoder: ClassVar[bool] = True
+    #: Whether poses designed for one leg are tagged with it (``leg`` column of the files).
+    per_leg_designs: ClassVar[bool] = True
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}()"
+
+    @property
+    def stream(self) -> int:
+        """Key of the strategy's measurement noise streams in Monte Carlo trials.
+
+        Strategies that measure the same designed poses share it, so they see the same noise.
+        """
+        return zlib.crc32(self.name.encode()) & 0x7FFFFFFF
+
+    @abstractmethod
+    def design_tasks(self, model: KinematicModel, poses_per_leg: int) -> list[DesignTask]:
+        """The pose designs to run, in order."""
+
+    @abstractmethod
+    def subproblems(self, model: KinematicModel, measurements: Measurements) -> list[Subproblem]:
+        """The identification problems for ``measurements``, in the order the model is updated."""
+
+    def subproblem_names(self, model: KinematicModel) -> list[str]:
+        """Names of the identification problems (the graph's ``identify:<name>`` nodes)."""
+        return [t.name for t in self.design_tasks(model, model.n_params)]
+
+    def inputs(self, model: KinematicModel, subproblem: str) -> list[str]:
+        """The design tasks whose measurements an identification problem needs."""
+        return [subproblem]
+
+    def graph(self, model: KinematicModel, poses_per_leg: int) -> nx.DiGraph:
+        """The task graph: pool -> design -> measure -> identify -> update (in order) -> evaluate.
+
+        Nodes are named ``<kind>:<task>`` (``design:1``, ``identify:all``) and carry ``kind`` and
+        ``task``; the update nodes are chained in the order the model is updated.
+        """
+        import networkx as nx
+
+        g = nx.DiGraph()
+        g.add_node("pool", kind="pool", task=None)
+        for task in self.design_tasks(model, poses_per_leg):
+            g.add_node(f"design:{task.name}", kind="design", task=task.name)
+            g.add_node(f"measure:{task.name}", kind="measure", task=task.name)
+            nx.add_path(g, ["pool", f"design:{task.name}", f"measure:{task.name}"])
+        previous = None
+        for name in self.subproblem_names(model):
+            g.add_node(f"identify:{name}", kind="identify", task=name)
+            g.add_node(f"update:{name}", kind="update", task=name)
+            for source in self.inputs(model, name):
+                g.add_edge(f"measure:{source}", f"identify:{name}")
+            g.add_edge(f"identify:{name}", f"update:{name}")
+            if previous is not None:
+                g.add_edge(previous, f"update:{name}")
+            previous = f"update:{name}"
+        g.add_node("evaluate", kind="evaluate", task=None)
+        g.add_edge(previous, "evaluate")
+        return g
+
+    def check_rows(self, model: KinematicModel, measurements: Measurements) -> None:
+        """Refuse measurements that give some leg fewer rows than its free parameters.
+
+        Raises
+        ------
+        DataError
+            Naming the leg, its row count and what would be enough.
+        """
+        n = int(model.free.sum())
+        for sub in self.subproblems(model, measurements):
+            if len(sub.rows) < n:
+                legs = ", ".join(repr(model.legs[k]) for k in sub.legs)
+                raise DataError(
+                    f"{measurements.source}: leg {legs} has {len(sub.rows)} pose(s) ({self.rows_text}) but {n} "
+                    f"parameters to identify {[p for p, f in zip(model.parameter_names, model.free) if f]}; measure "
+                    f"at least {n} (two to three times as many is the rule of thumb)"
+                )
+
+    #: How :meth:`check_rows` describes the rows a leg uses.
+    rows_text: ClassVar[str] = "every row"
+
+    def measured_numbers(self, measurements: Measurements) -> int:
+        """How many numbers the strategy measures: pose coordinates plus the joint readings it uses."""
+        return measurements.count(per_leg_reading=not self.reads_every_encoder)
+
+
+class DivideAndConquer(Strategy):
+    """The paper's strategy: per-leg designs, each leg identified from its own poses and reading.
+
+    Leg ``k`` is identified from the rows tagged ``k`` and the common rows, with its own joint
+    reading only; the model is updated leg after leg.
+    """
+
+    name = "divide-and-conquer"
+    description = "per-leg pose designs; each leg identified alone from its own poses (the paper)"
+    reads_every_encoder = False
+    rows_text = "its own and common ones"
+
+    @property
+    def stream(self) -> int:
+        """0: the noise streams of the paper's strategy (pooled divide and conquer shares them)."""
+        return 0
+
+    def design_tasks(self, model: KinematicModel, poses_per_leg: int) -> list[DesignTask]:
+        """One design of ``poses_per_leg`` poses per leg."""
+        return [DesignTask(leg, (k,), int(poses_per_leg), k, k) for k, leg in enumerate(model.legs)]
+
+    def subproblems(self, model: KinematicModel, measurements: Measurements) -> list[Subproblem]:
+        """Leg ``k``: its own and the common rows."""
+        return [Subproblem(leg, (k,), self._rows(measurements, k)) for k, leg in enumerate(model.legs)]
+
+    def _rows(self, measurements: Measurements, k: int) -> np.ndarray:
+        return measurements.rows_for(k, pooled=False)
+
+
+class PooledDivideAndConquer(DivideAndConquer):
+    """Divide and conquer where every leg uses every measured pose (every encoder is read).
+
+    The designs are the per-leg ones; leg ``k`` is identified alone, from its joint reading at
+    every measured pose.
+    """
+
+    name = "pooled-divide-and-conquer"
+    description = "per-leg designs; each leg identified alone from every measured pose (all encoders read)"
+    reads_every_encoder = True
+    rows_text = "every row, pooled"
+
+    def inputs(self, model: KinematicModel, subproblem: str) -> list[str]:
+        """Every leg's measurements."""
+        return list(model.legs)
+
+    def _rows(self, measurements: Measurements, k: int) -> np.ndarray:
+        return measurements.rows_for(k, pooled=True)
+
+
+class Traditional(Strategy):
+    """The traditional method: common poses for the stacked matrix, every leg identified at once."""
+
+    name = "traditional"
+    description = "common poses designed for the stacked identification matrix; all legs identified at once"
+    per_leg_designs = False
+
+    @property
+    def stream(self) -> int:
+        """1: the traditional method's noise streams."""
+        return 1
+
+    def design_tasks(self, model: KinematicModel, poses_per_leg: int) -> list[DesignTask]:
+        """One design of ``poses_per_leg * n_legs`` common poses (as many poses as divide and conquer)."""
+        legs = tuple(range(model.n_legs))
+        return [DesignTask("all", legs, int(poses_per_leg) * model.n_legs, COMMON, _COMMON_KEY)]
+
+    def subproblems(self, model: KinematicModel, measurements: Measurements) -> list[Subproblem]:
+        """Every leg, every row."""
+        return [Subproblem("all", tuple(range(model.n_legs)), np.arange(len(measurements)))]
+
+
+#: The strategies, by name.
+STRATEGIES: ExtensionTable[Strategy] = ExtensionTable("strategy", "strategy", Strategy)
+for _cls in (DivideAndConquer, Traditional, PooledDivideAndConquer):
+    STRATEGIES.register(_cls())
+
+
+def register_strategy(strategy: Strategy) -> Strategy:
+    """Add a :class:`Strategy` instance to :data:`STRATEGIES`.
+
+    Raises
+    ------
+    DataError
+        If it is not a Strategy with a name, or the name is taken by another strategy.
+    """
+    return STRATEGIES.register(strategy)
+
+
+def get_strategy(strategy: str | Strategy, *, pooled: bool = False) -> Strategy:
+    """The strategy for a name (or ``strategy`` itself); ``pooled`` selects the pooled variant.
+
+    Raises
+    ------
+    DataError
+        Naming an unknown strategy (listing the known ones), or ``pooled`` with a strategy that
+        has no pooled variant.
+    """
+    s = strategy if isinstance(strategy, Strategy) else STRATEGIES.lookup(strategy)
+    if pooled and not isinstance(s, PooledDivideAndConquer):
+        if type(s) is not DivideAndConquer:
+            raise DataError("pooling is an option of the divide-and-conquer strategy only")
+        s = STRATEGIES["pooled-divide-and-conquer"]
+    return s
