@@ -7,8 +7,8 @@ All quantities are SI (metres, radians).
 from __future__ import annotations
 
 from ._design import DesignResult, exchange_design, exhaustive_design, naive_exchange_design, observability_indices
-from ._evaluation import accuracy, error_sensitivity, positioning_errors, predicted_errors, prediction_matrix
 from ._estimators import ESTIMATORS, Estimator, EstimatorFit, GaussNewton, LevenbergMarquardt, get_estimator, register_estimator
+from ._evaluation import accuracy, error_sensitivity, positioning_errors, predicted_errors, prediction_matrix
 from ._identify import (
     IdentifiabilityReport,
     IdentificationResult,
@@ -24,6 +24,8 @@ from ._model import KinematicModel, LegDerivatives, build_model
 from ._montecarlo import MonteCarloResult, StrategyStatistics, monte_carlo
 from ._parameters import ParameterSet
 from ._pipeline import CalibrationProtocol, CalibrationResult, LegOutcome, Plan, SerialExecutor
+from ._registry import PluginFailure, PluginInfo, Registry, get_mechanism, get_registry, list_mechanisms
+from ._simulation import VirtualMechanism, disturbed_parameters
 from ._strategies import (
     STRATEGIES,
     DesignTask,
@@ -35,8 +37,6 @@ from ._strategies import (
     get_strategy,
     register_strategy,
 )
-from ._registry import PluginFailure, PluginInfo, Registry, get_mechanism, get_registry, list_mechanisms
-from ._simulation import VirtualMechanism, disturbed_parameters
 from ._structure import mechanism_graph, mobility
 from ._types import Coordinate, IKBranch, Joint, LegData, LegTemplate, MechanismSpec, NoiseModel, Parameter
 from ._workflow import (

@@ -40,7 +40,7 @@ from ._design import _column_scale, _FastScorer, _ridge_for
 from ._identify import identify
 from ._model import KinematicModel, build_model
 from ._montecarlo import monte_carlo
-from ._pipeline import STRATEGIES, CalibrationProtocol
+from ._pipeline import COMPARED, CalibrationProtocol
 from ._simulation import VirtualMechanism
 from ._workspace import Workspace
 
@@ -289,7 +289,7 @@ def bench_monte_carlo(quick: bool = False, seed: int = 0) -> dict:
     t_mc, _ = _best(lambda: monte_carlo(model, trials=trials, evaluate=True, n_grid=400, seed=seed), 1)
 
     def one_trial():
-        for s in STRATEGIES:
+        for s in COMPARED:
             CalibrationProtocol(model, strategy=s, n_grid=400, seed=seed + 1).run(VirtualMechanism(model))
 
     t_trial, _ = _best(one_trial, 2 if quick else 3)

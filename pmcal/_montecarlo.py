@@ -17,10 +17,10 @@ from ._evaluation import batch_positioning_rms, orientation_columns
 from ._measurements import Measurements
 from ._model import KinematicModel
 from ._parameters import ParameterSet
-from ._pipeline import STRATEGIES, CalibrationProtocol, Plan, SerialExecutor, _stream
+from ._pipeline import COMPARED, CalibrationProtocol, Plan, SerialExecutor, _stream
 from ._progress import Progress
 from ._simulation import VirtualMechanism, disturbed_parameters
-from ._strategies import Strategy
+from ._strategies import Strategy, get_strategy
 from ._types import NoiseModel
 from .exceptions import DataError
 
@@ -191,7 +191,7 @@ def _chunk(model: KinematicModel, protocols: dict[str, CalibrationProtocol], pla
 
 
 def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
-                strategies: tuple[str | Strategy, ...] = STRATEGIES, poses_per_leg: int = 18,
+                strategies: tuple[str | Strategy, ...] = COMPARED, poses_per_leg: int = 18,
                 noise: NoiseModel | None = None, real: ParameterSet | None = None, real_sigma: float | None = None,
                 weighted: bool = False, pooled: bool = False, criterion: str = "O1", margin: float | None = None,
                 method: str | Estimator = "gauss-newton", evaluate: bool = True, n_grid: int = 400,
@@ -237,11 +237,11 @@ def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
     noise = noise or model.spec.noise
     protocols: dict[str, CalibrationProtocol] = {}
     for s in strategies:
-        is_dc = (s.name if isinstance(s, Strategy) else s) == "divide-and-conquer"
-        proto = CalibrationProtocol(model, strategy=s, poses_per_leg=poses_per_leg, criterion=criterion,
-                                    pooled=pooled and is_dc, weighted=weighted, method=method, margin=margin,
-                                    n_candidates=n_candidates, noise=noise, seed=seed)
-        protocols[s.name if isinstance(s, Strategy) else s] = proto
+        strategy = get_strategy(s)
+        proto = CalibrationProtocol(model, strategy=strategy, poses_per_leg=poses_per_leg, criterion=criterion,
+                                    pooled=pooled and strategy.pooled_variant is not None, weighted=weighted,
+                                    method=method, margin=margin, n_candidates=n_candidates, noise=noise, seed=seed)
+        protocols[strategy.name] = proto
     plans = {name: proto.plan() for name, proto in protocols.items()}
     grid = proto.workspace.grid(n_grid) if evaluate else None
     cfg = {"seed": seed, "noise": noise, "real_sigma": real_sigma, "real": real or model.default_real or model.nominal}

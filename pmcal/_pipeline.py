@@ -41,10 +41,10 @@ from .exceptions import DataError, IdentifiabilityError, UnreachablePoseError
 if TYPE_CHECKING:  # pragma: no cover
     import networkx as nx
 
-__all__ = ["CalibrationProtocol", "CalibrationResult", "LegOutcome", "Plan", "SerialExecutor", "STRATEGIES", "CRITERIA"]
+__all__ = ["CalibrationProtocol", "CalibrationResult", "LegOutcome", "Plan", "SerialExecutor", "COMPARED", "CRITERIA"]
 
 #: The strategies ``--strategy both`` compares (the table :data:`pmcal.STRATEGIES` holds every one).
-STRATEGIES = ("divide-and-conquer", "traditional")
+COMPARED = ("divide-and-conquer", "traditional")
 #: The built-in design criteria.
 CRITERIA = ("O1", "I")
 

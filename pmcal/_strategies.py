@@ -44,6 +44,7 @@ __all__ = [
     "STRATEGIES",
     "get_strategy",
     "register_strategy",
+    "strategy_label",
 ]
 
 #: The stream key of common (every-leg) designs and measurements.
@@ -110,6 +111,10 @@ class Strategy(ABC):
     name: ClassVar[str] = ""
     #: One line for ``--help`` and the docs.
     description: ClassVar[str] = ""
+    #: A short human name for tables and figures (default: the name).
+    label: ClassVar[str] = ""
+    #: The name of the variant that reads every encoder at every pose (``--pooled``), if any.
+    pooled_variant: ClassVar[str | None] = None
     #: Whether every encoder reading at every pose counts as measured (and is used).
     reads_every_encoder: ClassVar[bool] = True
     #: Whether poses designed for one leg are tagged with it (``leg`` column of the files).
@@ -204,7 +209,9 @@ class DivideAndConquer(Strategy):
     """
 
     name = "divide-and-conquer"
+    label = "divide and conquer"
     description = "per-leg pose designs; each leg identified alone from its own poses (the paper)"
+    pooled_variant = "pooled-divide-and-conquer"
     reads_every_encoder = False
     rows_text = "its own and common ones"
 
@@ -232,7 +239,10 @@ class PooledDivideAndConquer(DivideAndConquer):
     every measured pose.
     """
 
+    pooled_variant = "pooled-divide-and-conquer"
+
     name = "pooled-divide-and-conquer"
+    label = "pooled divide and conquer"
     description = "per-leg designs; each leg identified alone from every measured pose (all encoders read)"
     reads_every_encoder = True
     rows_text = "every row, pooled"
@@ -249,6 +259,7 @@ class Traditional(Strategy):
     """The traditional method: common poses for the stacked matrix, every leg identified at once."""
 
     name = "traditional"
+    label = "traditional"
     description = "common poses designed for the stacked identification matrix; all legs identified at once"
     per_leg_designs = False
 
@@ -294,8 +305,14 @@ def get_strategy(strategy: str | Strategy, *, pooled: bool = False) -> Strategy:
         has no pooled variant.
     """
     s = strategy if isinstance(strategy, Strategy) else STRATEGIES.lookup(strategy)
-    if pooled and not isinstance(s, PooledDivideAndConquer):
-        if type(s) is not DivideAndConquer:
-            raise DataError("pooling is an option of the divide-and-conquer strategy only")
-        s = STRATEGIES["pooled-divide-and-conquer"]
+    if pooled:
+        if s.pooled_variant is None:
+            raise DataError(f"the {s.name!r} strategy has no pooled variant (pooling is an option of divide and conquer)")
+        s = STRATEGIES.lookup(s.pooled_variant)
     return s
+
+
+def strategy_label(name: str) -> str:
+    """The human name of a registered strategy (its name when it has none or is unknown)."""
+    s = STRATEGIES.get(name)
+    return (s.label or s.name) if s is not None else name

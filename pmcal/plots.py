@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ._strategies import STRATEGIES, strategy_label
 from .exceptions import DataError
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -25,9 +26,6 @@ if TYPE_CHECKING:  # pragma: no cover
     from ._pipeline import CalibrationResult
 
 __all__ = ["plot_parameter_errors", "plot_error_map", "plot_monte_carlo"]
-
-_LABELS = {"divide-and-conquer": "divide and conquer", "traditional": "traditional"}
-
 
 def _figure(**kwargs):
     try:
@@ -101,7 +99,7 @@ def plot_parameter_errors(results: Mapping[str, CalibrationResult], path) -> Pat
     axes = fig.subplots(L, 1, squeeze=False)[:, 0]
     series = [("before (nominal)", np.abs(real.array - nominal.array))]
     for name, res in results.items():
-        series.append((f"after, {_LABELS.get(name, name)}", np.abs(real.array - res.parameters.array)))
+        series.append((f"after, {strategy_label(name)}", np.abs(real.array - res.parameters.array)))
     width = 0.8 / len(series)
     x = np.arange(len(names))
     floor = 1e-16
@@ -187,7 +185,7 @@ def plot_error_map(model: KinematicModel, result: CalibrationResult, path, n: in
         ax.set_aspect("equal", adjustable="datalim")
     ax = axes[1]
     markers = "o^sDvP*X"
-    if result.strategy == "traditional":
+    if not STRATEGIES.lookup(result.strategy).per_leg_designs:
         p = result.legs[0].poses
         ax.plot(p[:, cx], p[:, cy], "w.", mec="k", ms=8, ls="none", label=f"{len(p)} common poses")
     else:
@@ -196,7 +194,7 @@ def plot_error_map(model: KinematicModel, result: CalibrationResult, path, n: in
                     ls="none", label=f"poses of leg {lo.leg}")
     ax.legend(fontsize="x-small", loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=3, frameon=False)
     where = "" if planar else f" (grid poses projected on {xname}, {yname})"
-    fig.suptitle(f"{result.mechanism}, {_LABELS.get(result.strategy, result.strategy)}: "
+    fig.suptitle(f"{result.mechanism}, {strategy_label(result.strategy)}: "
                  f"local positioning error{where}")
     return _save(fig, path)
 
@@ -225,7 +223,7 @@ def plot_monte_carlo(mc_result: MonteCarloResult, path) -> Path:
     for name, st in stats.items():
         med = float(np.median(st.rms_after))
         ax.hist(st.rms_after * scale, bins=bins, alpha=0.55,
-                label=f"{_LABELS.get(name, name)} (median {med * scale:.3g} {unit})")
+                label=f"{strategy_label(name)} (median {med * scale:.3g} {unit})")
     ax.set_xlabel(f"workspace RMS position error after calibration [{unit}]")
     ax.set_ylabel("trials")
     ax.legend(fontsize="small")

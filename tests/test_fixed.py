@@ -14,7 +14,7 @@ import pmcal
 from pmcal import Coordinate, IKBranch, Joint, LegData, LegTemplate, MechanismSpec, NoiseModel, Parameter
 from pmcal._identify import identify, identify_batch, predicted_covariance
 from pmcal._parameters import ParameterSet
-from pmcal._pipeline import STRATEGIES, CalibrationProtocol
+from pmcal._pipeline import COMPARED, CalibrationProtocol
 from pmcal._simulation import VirtualMechanism
 from pmcal.cli import main
 
@@ -30,7 +30,7 @@ def _real_with_nominal(model, names):
     return ParameterSet(model.legs, model.parameter_names, arr)
 
 
-@pytest.mark.parametrize("strategy", STRATEGIES)
+@pytest.mark.parametrize("strategy", COMPARED)
 def test_zero_noise_recovery_with_a_fixed_parameter(model5r, strategy):
     model = model5r.with_fixed(["k"])
     real = _real_with_nominal(model5r, ["k"])

@@ -11,7 +11,7 @@ import sympy
 import pmcal
 import pmcal.testing
 from pmcal import Coordinate, IKBranch, Joint, LegData, LegTemplate, MechanismSpec, NoiseModel, Parameter
-from pmcal._pipeline import STRATEGIES
+from pmcal._pipeline import COMPARED
 from pmcal._simulation import zero_noise_recovery_error
 
 x, y, q = sympy.symbols("x y q", real=True)
@@ -97,7 +97,7 @@ def test_simulated_readings_are_the_taut_cables(model):
 
 def test_zero_noise_recovery_with_the_stock_simulator(model):
     assert zero_noise_recovery_error(model) < 1e-9
-    for strategy in STRATEGIES:
+    for strategy in COMPARED:
         res = pmcal.CalibrationProtocol(model, strategy=strategy, poses_per_leg=12, seed=0).run(
             pmcal.VirtualMechanism(model, noise=NoiseModel(pose=0.0, joint=0.0)))
         assert np.abs(res.parameters.array - model.default_real.array).max() < 1e-9, strategy

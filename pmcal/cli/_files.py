@@ -18,10 +18,10 @@ import numpy as np
 
 from .._io import read_measurements, read_parameters, write_parameters, write_plan
 from .._model import build_model
-from .._pipeline import CRITERIA, STRATEGIES
 from .._types import NoiseModel
 from .._workflow import design_plan, evaluate_parameters, identify_measurements, predicted_error_map
 from ..exceptions import DataError
+from ._choices import add_criterion, add_method, add_strategy
 from ._model_args import add_mechanism_arguments, model_from
 
 _UNITS = "All quantities are SI units: lengths in metres (m), angles in radians (rad)."
@@ -39,9 +39,8 @@ def register(sub) -> None:
     add_mechanism_arguments(p)
     p.add_argument("--poses-per-leg", type=int, default=18, metavar="N",
                    help="poses per leg (traditional: N * legs common poses); default 18")
-    p.add_argument("--strategy", choices=STRATEGIES, default="divide-and-conquer", help="default divide-and-conquer")
-    p.add_argument("--criterion", choices=CRITERIA, default="O1",
-                   help="O1: observability index (D-optimal); I: predicted positioning error (I-optimal)")
+    add_strategy(p, default="divide-and-conquer")
+    add_criterion(p)
     p.add_argument("--nominal", metavar="FILE", help="parameter JSON file (e.g. a previous calibration) to design and command with")
     p.add_argument("--seed", type=int, default=0, help="seed of the candidate draw and exchange starts; default 0")
     p.add_argument("--margin", type=float, default=None, metavar="M",
@@ -56,7 +55,8 @@ def register(sub) -> None:
     )
     add_mechanism_arguments(p)
     p.add_argument("measurements", help="measurement CSV (columns leg, pose coordinates, q<leg>; SI units)")
-    p.add_argument("--strategy", choices=STRATEGIES, default="divide-and-conquer", help="default divide-and-conquer")
+    add_strategy(p, default="divide-and-conquer")
+    add_method(p)
     p.add_argument("--weighted", action="store_true", help="errors-in-variables weighted least squares")
     p.add_argument("--pooled", action="store_true", help="divide and conquer: every leg uses every row")
     p.add_argument("--nominal", metavar="FILE", help="parameter JSON file to start from (default: the plugin's nominal)")
@@ -124,7 +124,8 @@ def cmd_identify(args: argparse.Namespace) -> int:
     nominal = _nominal(model, args.nominal)
     meas = read_measurements(args.measurements, model)
     report = identify_measurements(model, meas, strategy=args.strategy, weighted=args.weighted, pooled=args.pooled,
-                                   nominal=nominal, noise=_noise(model, args), margin=args.margin)
+                                   nominal=nominal, noise=_noise(model, args), margin=args.margin,
+                                   method=args.method)
     doc = {"mechanism": model.name, **report.to_dict()}
     write_parameters(args.output, model, report.parameters, covariance=report.covariance, std=report.std,
                      extra={"report": doc})

@@ -19,17 +19,15 @@ import numpy as np
 
 from .._executors import EXECUTORS, make_executor
 from .._model import KinematicModel, build_model
-from .._parameters import ParameterSet
-from .._pipeline import CRITERIA, STRATEGIES, CalibrationProtocol, CalibrationResult
-from .._simulation import VirtualMechanism, disturbed_parameters
+from .._pipeline import COMPARED, CalibrationResult
+from .._strategies import STRATEGIES as STRATEGY_TABLE
+from .._studies import real_parameters, run_simulation, stated_noise
 from .._types import NoiseModel
 from ..exceptions import DataError
+from ._choices import add_criterion, add_method, add_strategy
 from ._model_args import add_mechanism_arguments, model_from
 
-__all__ = ["register", "cmd_simulate", "cmd_compare", "cmd_demo", "run_simulation", "format_summary",
-           "format_compare"]
-
-_METHODS = ("gauss-newton", "levenberg-marquardt")
+__all__ = ["register", "cmd_simulate", "cmd_compare", "cmd_demo", "format_summary", "format_compare"]
 _DEMO_MECHANISM = "planar-5r"
 _DEMO_POSES = 18
 _DEMO_SIGMA = 1e-4
@@ -40,8 +38,7 @@ _SI = "All quantities are SI: metres (m) and radians (rad)."
 def _common(p: argparse.ArgumentParser, *, strategy: bool) -> None:
     add_mechanism_arguments(p)
     if strategy:
-        p.add_argument("--strategy", choices=[*STRATEGIES, "both"], default="both",
-                       help="calibration strategy to run (default: both)")
+        add_strategy(p, default="both", both=True)
     p.add_argument("--poses-per-leg", type=int, default=18, metavar="N",
                    help="poses designed per leg; the traditional strategy designs N * legs common poses, "
                         "so both measure as many poses (default: 18)")
@@ -57,9 +54,8 @@ def _common(p: argparse.ArgumentParser, *, strategy: bool) -> None:
                    help="errors-in-variables weighted least squares (uses the noise model)")
     p.add_argument("--pooled", action="store_true",
                    help="divide and conquer only: every leg is identified from every measured pose")
-    p.add_argument("--criterion", choices=CRITERIA, default="O1",
-                   help="pose-design criterion: O1 observability index (D-optimal) or I "
-                        "(mean predicted positioning error over the workspace); default O1")
+    add_criterion(p)
+    add_method(p)
     p.add_argument("--real-sigma", type=float, default=None, metavar="S",
                    help="draw fresh real parameters: nominal plus Gaussian disturbances of standard "
                         "deviation S, the same S for every parameter in its own SI unit (m, rad, m/rad...); "
@@ -84,8 +80,6 @@ def register(sub) -> None:
                     "parameters and evaluate the positioning accuracy over the usable workspace. " + _SI,
     )
     _common(p, strategy=True)
-    p.add_argument("--method", choices=_METHODS, default="gauss-newton",
-                   help="least-squares solver (default: gauss-newton)")
     p.add_argument("--plots", type=Path, default=None, metavar="DIR",
                    help="write figures (parameter errors, error maps) to DIR (needs matplotlib)")
     p.add_argument("--write-measurements", type=Path, default=None, metavar="MEAS.csv",
@@ -136,17 +130,6 @@ def _noise_dict(noise: NoiseModel) -> dict[str, Any]:
     return {"pose": float(pose) if pose.ndim == 0 else pose.tolist(), "joint": float(noise.joint)}
 
 
-def _real(model: KinematicModel, real_sigma: float | None, seed: int) -> tuple[ParameterSet, dict]:
-    if real_sigma is None:
-        if model.default_real is not None:
-            return model.default_real, {"source": "plugin"}
-        return model.nominal, {"source": "nominal"}
-    if not math.isfinite(real_sigma) or real_sigma < 0:
-        raise DataError(f"--real-sigma must be a finite standard deviation >= 0, got {real_sigma}")
-    real = disturbed_parameters(model, real_sigma, np.random.SeedSequence([int(seed), 7_000]))
-    return real, {"source": "disturbed", "sigma": float(real_sigma)}
-
-
 def _check_counts(model: KinematicModel, poses_per_leg: int) -> None:
     if poses_per_leg < model.n_params:
         raise DataError(
@@ -172,57 +155,6 @@ def _finite(obj: Any) -> Any:
 
 def _dump(doc: dict) -> None:
     print(json.dumps(_finite(doc), indent=2, allow_nan=False))
-
-
-def _stated(model: KinematicModel, noise: NoiseModel) -> NoiseModel:
-    """The noise stated to the identification (weights, covariances, Cramer-Rao bound).
-
-    It is the true noise, except that a noise-free simulation states the plugin's noise model:
-    the covariances need a positive definite noise covariance.
-    """
-    pose = np.asarray(noise.pose, float)
-    if float(noise.joint) > 0 and np.all(pose > 0):
-        return noise
-    return model.spec.noise
-
-
-def run_simulation(model: KinematicModel, strategies: list[str], *, poses_per_leg: int = 18, seed: int = 0,
-                   noise: NoiseModel | None = None, real: ParameterSet | None = None, margin: float | None = None,
-                   weighted: bool = False, pooled: bool = False, criterion: str = "O1",
-                   method: str = "gauss-newton", executor=None) -> dict[str, CalibrationResult]:
-    """Calibrate a virtual mechanism with each strategy on the same truth and noise model.
-
-    Parameters
-    ----------
-    model : KinematicModel
-    strategies : list of str
-    poses_per_leg, seed, margin, weighted, criterion, method
-        As in :class:`~pmcal._pipeline.CalibrationProtocol`.
-    noise : NoiseModel, optional
-        True measurement noise (m, rad); default the mechanism's. It is also the stated noise
-        (weights, covariances), except when it is zero: then the mechanism's is stated.
-    real : ParameterSet, optional
-        The virtual mechanism's real parameters; default the plugin's embedded ones.
-    pooled : bool
-        Applied to divide and conquer only.
-    executor : concurrent.futures-style executor, optional
-        Runs the protocol's tasks (default serially).
-
-    Returns
-    -------
-    dict
-        ``{strategy: CalibrationResult}``.
-    """
-    noise = noise or model.spec.noise
-    source = VirtualMechanism(model, real, noise)
-    out = {}
-    for s in strategies:
-        proto = CalibrationProtocol(model, strategy=s, poses_per_leg=poses_per_leg, criterion=criterion,
-                                    pooled=pooled and s == "divide-and-conquer", weighted=weighted,
-                                    method=method, margin=margin, noise=_stated(model, noise), seed=seed,
-                                    executor=executor)
-        out[s] = proto.run(source)
-    return out
 
 
 def _units(model: KinematicModel) -> list[str]:
@@ -254,7 +186,7 @@ def format_summary(model: KinematicModel, results: dict[str, CalibrationResult],
                      f"(pose coordinates and joint readings)")
         for leg in d["legs"]:
             conv = "yes" if leg["converged"] else "NO"
-            designed = "common poses" if name == "traditional" else "poses designed for it"
+            designed = "poses designed for it" if STRATEGY_TABLE.lookup(name).per_leg_designs else "common poses"
             lines.append(f"  leg {leg['leg']}: {leg['poses']} {designed}, converged {conv}, "
                          f"{leg['iterations']} iterations, O1 {leg['observability']['O1']:.4g}")
             lines.append(f"    {'parameter':12s} {'nominal':>13s} {'real':>13s} {'estimated':>13s} "
@@ -296,7 +228,7 @@ def _simulation_doc(model: KinematicModel, results: dict[str, CalibrationResult]
         "units": "SI (m, rad)",
         "workspace": first.workspace if first else model.workspace(margin).describe(),
         "noise": _noise_dict(noise),
-        "stated_noise": _noise_dict(_stated(model, noise)),
+        "stated_noise": _noise_dict(stated_noise(model, noise)),
         "real": real_info,
         "options": first.options,
         "strategies": {name: res.to_dict() for name, res in results.items()},
@@ -324,11 +256,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     model = model_from(args)
     _check_counts(model, args.poses_per_leg)
     noise = _noise(model, args.noise)
-    real, real_info = _real(model, args.real_sigma, args.seed)
-    strategies = list(STRATEGIES) if args.strategy == "both" else [args.strategy]
+    real, real_info = real_parameters(model, args.real_sigma, args.seed)
+    strategies = list(COMPARED) if args.strategy == "both" else [args.strategy]
     if args.write_measurements is not None and len(strategies) != 1:
         raise DataError("--write-measurements writes one strategy's measurements: add --strategy "
-                        f"{' or --strategy '.join(STRATEGIES)}")
+                        f"{' or --strategy '.join(COMPARED)}")
     with make_executor(args.executor, workers=args.workers, scheduler=args.scheduler) as executor:
         results = run_simulation(model, strategies, poses_per_leg=args.poses_per_leg, seed=args.seed, noise=noise,
                                  real=real, margin=args.margin, weighted=args.weighted, pooled=args.pooled,
@@ -429,14 +361,14 @@ def cmd_compare(args: argparse.Namespace) -> int:
     if args.trials < 2:
         raise DataError(f"--trials must be at least 2 to estimate a spread, got {args.trials}")
     noise = _noise(model, args.noise)
-    if _stated(model, noise) is not noise:
+    if stated_noise(model, noise) is not noise:
         raise DataError("compare needs a positive --noise (m, rad): without noise there is no spread to compare")
     if args.real_sigma is not None and (not math.isfinite(args.real_sigma) or args.real_sigma < 0):
         raise DataError(f"--real-sigma must be a finite standard deviation >= 0, got {args.real_sigma}")
     with make_executor(args.executor, workers=args.workers, scheduler=args.scheduler) as executor:
         mc = monte_carlo(model, trials=args.trials, seed=args.seed, poses_per_leg=args.poses_per_leg, noise=noise,
                          real_sigma=args.real_sigma, weighted=args.weighted, pooled=args.pooled,
-                         criterion=args.criterion, margin=args.margin, evaluate=not args.no_evaluate,
+                         criterion=args.criterion, margin=args.margin, evaluate=not args.no_evaluate, method=args.method,
                          executor=None if args.executor == "serial" else executor,
                          progress=not (args.json or args.quiet))
     if args.json:
@@ -454,8 +386,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     model = build_model(_DEMO_MECHANISM)
     noise = NoiseModel(pose=_DEMO_SIGMA, joint=_DEMO_SIGMA)
-    real, real_info = _real(model, None, args.seed)
-    results = run_simulation(model, list(STRATEGIES), poses_per_leg=_DEMO_POSES, seed=args.seed, noise=noise,
+    real, real_info = real_parameters(model, None, args.seed)
+    results = run_simulation(model, list(COMPARED), poses_per_leg=_DEMO_POSES, seed=args.seed, noise=noise,
                              real=real)
     figures: list[str] = []
     note = None

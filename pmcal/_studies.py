@@ -1,0 +1,102 @@
+"""Studies on a virtual mechanism: simulated calibrations with every strategy on one truth.
+
+The library side of ``pmcal simulate`` and ``pmcal demo``: the command line formats what these
+functions return. All quantities are SI (m, rad).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._model import KinematicModel
+from ._parameters import ParameterSet
+from ._pipeline import CalibrationProtocol, CalibrationResult
+from ._simulation import VirtualMechanism, disturbed_parameters
+from ._strategies import Strategy, get_strategy
+from ._types import NoiseModel
+from .exceptions import DataError
+
+__all__ = ["run_simulation", "stated_noise", "real_parameters"]
+
+
+def stated_noise(model: KinematicModel, noise: NoiseModel) -> NoiseModel:
+    """The noise stated to the identification (weights, covariances, Cramér-Rao bound).
+
+    It is the true noise, except that a noise-free simulation states the plugin's noise model:
+    the covariances need a positive definite noise covariance.
+    """
+    pose = np.asarray(noise.pose, float)
+    if float(noise.joint) > 0 and np.all(pose > 0):
+        return noise
+    return model.spec.noise
+
+
+def real_parameters(model: KinematicModel, real_sigma: float | None, seed: int) -> tuple[ParameterSet, dict]:
+    """The virtual mechanism's real parameters and a JSON-ready note of where they come from.
+
+    Parameters
+    ----------
+    model : KinematicModel
+    real_sigma : float, optional
+        Draw them: nominal plus Gaussian disturbances of this standard deviation (each
+        parameter in its own SI unit). Without it, the plugin's embedded real parameters (or
+        the nominal ones when the plugin has none).
+    seed : int
+        Seed of the draw.
+
+    Returns
+    -------
+    real : ParameterSet
+    info : dict
+        ``{"source": "plugin" | "nominal" | "disturbed", "sigma": ...}``.
+    """
+    if real_sigma is None:
+        if model.default_real is not None:
+            return model.default_real, {"source": "plugin"}
+        return model.nominal, {"source": "nominal"}
+    if not math.isfinite(real_sigma) or real_sigma < 0:
+        raise DataError(f"--real-sigma must be a finite standard deviation >= 0, got {real_sigma}")
+    real = disturbed_parameters(model, real_sigma, np.random.SeedSequence([int(seed), 7_000]))
+    return real, {"source": "disturbed", "sigma": float(real_sigma)}
+
+
+def run_simulation(model: KinematicModel, strategies: list[str | Strategy], *, poses_per_leg: int = 18, seed: int = 0,
+                   noise: NoiseModel | None = None, real: ParameterSet | None = None, margin: float | None = None,
+                   weighted: bool = False, pooled: bool = False, criterion: str = "O1",
+                   method: str = "gauss-newton", executor=None) -> dict[str, CalibrationResult]:
+    """Calibrate a virtual mechanism with each strategy on the same truth and noise model.
+
+    Parameters
+    ----------
+    model : KinematicModel
+    strategies : list of str or Strategy
+    poses_per_leg, seed, margin, weighted, criterion, method
+        As in :class:`~pmcal.CalibrationProtocol`.
+    noise : NoiseModel, optional
+        True measurement noise (m, rad); default the mechanism's. It is also the stated noise
+        (weights, covariances), except when it is zero: then the mechanism's is stated.
+    real : ParameterSet, optional
+        The virtual mechanism's real parameters; default the plugin's embedded ones.
+    pooled : bool
+        Applied to the strategies that have a pooled variant (divide and conquer).
+    executor : concurrent.futures-style executor, optional
+        Runs the protocol's tasks (default serially).
+
+    Returns
+    -------
+    dict
+        ``{strategy name: CalibrationResult}``.
+    """
+    noise = noise or model.spec.noise
+    source = VirtualMechanism(model, real, noise)
+    out = {}
+    for s in strategies:
+        strategy = get_strategy(s)
+        proto = CalibrationProtocol(model, strategy=strategy, poses_per_leg=poses_per_leg, criterion=criterion,
+                                    pooled=pooled and strategy.pooled_variant is not None, weighted=weighted,
+                                    method=method, margin=margin, noise=stated_noise(model, noise), seed=seed,
+                                    executor=executor)
+        out[strategy.name] = proto.run(source)
+    return out
