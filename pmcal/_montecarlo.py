@@ -257,7 +257,7 @@ def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
         bar.update(len(c))
     bar.close()
     out = {}
-    for s, proto in protocols.items():
+    for s in protocols:
         err = np.stack([r[s][0] for r in rows])
         std = np.stack([r[s][1] for r in rows])
         conv = np.array([r[s][3] for r in rows])

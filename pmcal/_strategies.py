@@ -1,5 +1,7 @@
-"""Calibration strategies as objects: which poses are designed for whom, which rows and parameters
-each identification problem uses, and how the task graph is laid out.
+"""Calibration strategies as objects: who gets which poses, which problems are solved, in what order.
+
+A strategy says which poses are designed for whom, which rows and parameters each
+identification problem uses, and how the task graph is laid out.
 
 A :class:`Strategy` answers three questions for the one orchestrator
 (:class:`pmcal.CalibrationProtocol`):
