@@ -3,7 +3,12 @@
 Plugins are modules published under the ``pmcal`` entry-point group. They are loaded one by
 one: a plugin that fails to import, to register, or to return valid specifications is
 reported (distribution, version and error) and skipped, and the others keep working; in strict
-mode the first failure raises instead.
+mode the first failure raises instead. A mechanism name two plugins provide is disabled (and
+reported, naming both providers); every other mechanism keeps working.
+
+Besides mechanisms, plugins may contribute strategies, estimators and design criteria through
+the ``pmcal_strategies``, ``pmcal_estimators`` and ``pmcal_criteria`` hooks; they are added to
+the extension tables the first time a name is not found among the built-in ones.
 
 Environment switches, read when the registry is first built:
 
@@ -62,7 +67,7 @@ class PluginInfo:
 
 @dataclass(frozen=True)
 class PluginFailure:
-    """A plugin that could not be used, and why."""
+    """A plugin (or a mechanism name) that could not be used, and why."""
 
     plugin: str
     distribution: str
@@ -71,6 +76,10 @@ class PluginFailure:
 
     def __str__(self) -> str:
         return f"plugin {self.plugin!r} ({self.distribution} {self.version}): {self.error}"
+
+
+def _provider_text(info: PluginInfo) -> str:
+    return f"{info.plugin} ({info.distribution} {info.version})".replace(" )", ")").strip()
 
 
 def _env_flag(name: str) -> bool:
@@ -105,6 +114,8 @@ class Registry:
         self.manager = pluggy.PluginManager(PROJECT_NAME)
         self.manager.add_hookspecs(hookspecs)
         self.failures: list[PluginFailure] = []
+        #: Mechanism names provided by more than one plugin (disabled), with every provider.
+        self.conflicts: dict[str, tuple[PluginInfo, ...]] = {}
         self._info: dict[str, PluginInfo] = {}
         self._specs: dict[str, tuple[MechanismSpec, PluginInfo]] | None = None
         if self.autoload:
@@ -182,14 +193,20 @@ class Registry:
         result: dict[str, tuple[MechanismSpec, PluginInfo]] = {}
         for name, providers in sorted(found.items()):
             if len(providers) > 1:
-                who = ", ".join(f"{i.plugin} ({i.distribution} {i.version})".strip() for _, i in providers)
-                raise DuplicateMechanismError(
-                    f"mechanism name {name!r} is registered by {len(providers)} plugins: {who}; "
-                    "uninstall or block all but one (PMCAL_BLOCK_PLUGINS)"
-                )
+                self.conflicts[name] = tuple(i for _, i in providers)
+                error = DuplicateMechanismError(self._conflict_text(name))
+                if self.strict:
+                    raise error
+                warnings.warn(f"pmcal disabled a mechanism: {error}", PluginWarning, stacklevel=3)
+                continue
             result[name] = providers[0]
         self._specs = result
         return result
+
+    def _conflict_text(self, name: str) -> str:
+        who = ", ".join(_provider_text(i) for i in self.conflicts[name])
+        return (f"mechanism name {name!r} is registered by {len(self.conflicts[name])} plugins: {who}; it is "
+                "disabled until all but one are uninstalled or blocked (PMCAL_BLOCK_PLUGINS)")
 
     def names(self) -> list[str]:
         """Names of the registered mechanisms, sorted."""
@@ -204,11 +221,17 @@ class Registry:
             When no plugin provides it; the message lists the registered names.
         """
         specs = self._collect()
+        if name in self.conflicts:
+            raise DuplicateMechanismError(self._conflict_text(name))
         if name not in specs:
             known = ", ".join(specs) or "none"
             hint = ""
             if self.failures:
                 hint = "; plugins that failed to load: " + "; ".join(str(f) for f in self.failures)
+            if not self.autoload:
+                hint += "; plugin autoloading is switched off (PMCAL_DISABLE_PLUGIN_AUTOLOAD)"
+            elif self.blocked:
+                hint += f"; blocked entry points (PMCAL_BLOCK_PLUGINS): {', '.join(sorted(self.blocked))}"
             raise UnknownMechanismError(f"no mechanism named {name!r} (registered: {known}){hint}")
         return specs[name][0]
 
@@ -216,6 +239,28 @@ class Registry:
         """Which plugin provides a mechanism."""
         self.spec(name)
         return self._collect()[name][1]
+
+    # -- extensions ----------------------------------------------------------------------------
+    def register_extensions(self) -> None:
+        """Add the plugins' strategies, estimators and design criteria to the extension tables.
+
+        Each plugin's contribution is checked as it is added; a broken one is reported like a
+        broken plugin (or raises in strict mode) and the others are kept.
+        """
+        from . import _design, _estimators, _strategies
+
+        hooks = (("pmcal_strategies", lambda: _strategies.register_strategy),
+                 ("pmcal_estimators", lambda: _estimators.register_estimator),
+                 ("pmcal_criteria", lambda: _design.register_criterion))
+        for hook, registrar in hooks:
+            for impl in getattr(self.manager.hook, hook).get_hookimpls():
+                register = registrar()
+                info = self._info.get(impl.plugin_name, PluginInfo(impl.plugin_name, "<unknown>", ""))
+                try:
+                    for entry in impl.function():
+                        register(entry)
+                except Exception as exc:
+                    self._fail(info, exc)
 
 
 @functools.lru_cache(maxsize=1)

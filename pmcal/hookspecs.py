@@ -27,3 +27,42 @@ def pmcal_mechanisms() -> Sequence[MechanismSpec]:
     naming every provider. The hook is called once per process, lazily, when a mechanism is
     first asked for.
     """
+
+
+@hookspec
+def pmcal_strategies() -> Sequence[Strategy]:
+    """Return calibration strategies this plugin adds to :data:`pmcal.STRATEGIES`.
+
+    Returns
+    -------
+    sequence of Strategy
+        Instances of :class:`pmcal.Strategy` subclasses, each with a unique ``name``. They
+        become available to :class:`pmcal.CalibrationProtocol`, :func:`pmcal.monte_carlo` and
+        ``--strategy`` the first time a name is not found among the built-in ones. A strategy
+        whose name is taken, or that is not a Strategy, is reported as a broken plugin.
+    """
+
+
+@hookspec
+def pmcal_estimators() -> Sequence[type[Estimator]]:
+    """Return least-squares estimators this plugin adds to :data:`pmcal.ESTIMATORS`.
+
+    Returns
+    -------
+    sequence of type
+        :class:`pmcal.Estimator` subclasses, each with a unique ``name`` (``--method``). An
+        estimator that cannot treat a batch of problems sets ``batched = False``; the Monte
+        Carlo then runs it trial by trial.
+    """
+
+
+@hookspec
+def pmcal_criteria() -> Sequence[DesignCriterion]:
+    """Return pose-design criteria this plugin adds to the criteria table.
+
+    Returns
+    -------
+    sequence of DesignCriterion
+        Instances of :class:`pmcal.DesignCriterion` subclasses, each with a unique ``name``
+        (``--criterion``); a criterion needs only ``value(M, W)``, larger being better.
+    """

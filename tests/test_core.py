@@ -88,8 +88,14 @@ def test_strict_mode_raises_on_a_broken_plugin(fake_plugins):
 def test_duplicate_names_are_rejected_naming_every_provider(fake_plugins):
     fake_plugins(("acme-dup", "acme_dup", DUPLICATE, "acme-dup"))
     reg = Registry()
+    with pytest.warns(pmcal.PluginWarning, match="disabled"):
+        names = reg.names()
+    assert "planar-5r" not in names and "gough" in names  # only the conflicting name is disabled
     with pytest.raises(pmcal.DuplicateMechanismError, match=r"planar-5r.*acme-dup.*planar-5r \(pmcal"):
-        reg.names()
+        reg.spec("planar-5r")
+    assert reg.spec("gough").name == "gough"
+    with pytest.raises(pmcal.DuplicateMechanismError):
+        Registry(strict=True).names()
 
 
 def test_autoload_can_be_switched_off_and_plugins_blocked(monkeypatch):

@@ -31,16 +31,21 @@ def cmd_list(args: argparse.Namespace) -> int:
     """Print the registered mechanisms."""
     reg = get_registry()
     rows = [(n, reg.provider(n)) for n in reg.names()]
+    conflicts = {name: [f"{i.plugin} ({i.distribution} {i.version})" for i in who] for name, who in reg.conflicts.items()}
     if args.json:
         print(json.dumps({
             "mechanisms": [{"name": n, "plugin": i.plugin, "distribution": i.distribution, "version": i.version} for n, i in rows],
             "failures": [str(f) for f in reg.failures],
+            "conflicts": conflicts,
         }, indent=2))
         return 0
     if not rows:
         print("no mechanisms registered")
     for name, info in rows:
         print(f"{name:20s} plugin {info.plugin} ({info.distribution} {info.version})")
+    for name, who in conflicts.items():
+        print(f"conflict: {name!r} is provided by {', '.join(who)}; disabled until all but one are uninstalled or "
+              "blocked (PMCAL_BLOCK_PLUGINS)")
     for failure in reg.failures:
         print(f"broken: {failure}")
     return 0
