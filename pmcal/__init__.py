@@ -20,11 +20,11 @@ from ._identify import (
 )
 from ._io import read_measurements, read_parameters, write_measurements, write_parameters, write_plan
 from ._measurements import COMMON, Measurements, MeasurementSource
-from ._model import KinematicModel, LegDerivatives, build_model
+from ._model import KinematicModel, LegDerivatives
 from ._montecarlo import MonteCarloResult, StrategyStatistics, monte_carlo
 from ._parameters import ParameterSet
 from ._pipeline import CalibrationProtocol, CalibrationResult, LegOutcome, Plan, SerialExecutor
-from ._registry import PluginFailure, PluginInfo, Registry, get_mechanism, get_registry, list_mechanisms
+from ._registry import PluginFailure, PluginInfo, Registry, build_model, get_mechanism, get_registry, list_mechanisms
 from ._simulation import VirtualMechanism, disturbed_parameters
 from ._strategies import (
     STRATEGIES,
@@ -46,7 +46,7 @@ from ._workflow import (
     predicted_error_map,
     validate_measurements,
 )
-from ._workspace import BoxWorkspace, DiscWorkspace, Workspace, inscribed_radius, maximal_inscribed_disc
+from ._workspace import BoxWorkspace, DiscWorkspace, Workspace, WorkspaceContext, inscribed_radius, maximal_inscribed_disc
 from .exceptions import (
     ConvergenceError,
     DataError,
@@ -159,6 +159,7 @@ __all__ = [
     "predicted_error_map",
     # workspaces
     "Workspace",
+    "WorkspaceContext",
     "DiscWorkspace",
     "BoxWorkspace",
     "inscribed_radius",

@@ -38,9 +38,10 @@ from . import Coordinate, IKBranch, LegData, LegTemplate, MechanismSpec, NoiseMo
 from ._bench_design import _structured_pool, bench_design
 from ._design import _column_scale, _FastScorer, _ridge_for
 from ._identify import identify
-from ._model import KinematicModel, build_model
+from ._model import KinematicModel
 from ._montecarlo import monte_carlo
 from ._pipeline import COMPARED, CalibrationProtocol
+from ._registry import build_model
 from ._simulation import VirtualMechanism
 from ._workspace import Workspace
 
@@ -232,7 +233,7 @@ def cable_array_spec(n_legs: int, radius: float = 2.0) -> MechanismSpec:
     return MechanismSpec(
         name=f"bench-cable-array-{n_legs}", description=f"synthetic planar cable array, {n_legs} legs",
         pose=(Coordinate(x, "m", "point x"), Coordinate(y, "m", "point y")), leg=leg, legs=legs,
-        working_mode="taut", assembly_mode="n/a (over-constrained point)", workspace=lambda model, margin: box,
+        working_mode="taut", assembly_mode="n/a (over-constrained point)", workspace=lambda context: box,
         home=(0.0, 0.0), noise=NoiseModel(1e-4, 1e-4),
     )
 
@@ -243,7 +244,7 @@ def bench_legs(n_legs: int, n_poses: int = 12, seed: int = 0) -> dict:
     spec = cable_array_spec(n_legs)
     model = KinematicModel(spec)  # not build_model: no cache entry per synthetic L
     rng = np.random.default_rng(seed)
-    poses = spec.workspace(model, 0.0).sample(n_poses, rng)
+    poses = model.workspace(0.0).sample(n_poses, rng)
     phis = model.nominal.array
     C = [model.identification_jacobian(k, poses, phis[k]) for k in range(n_legs)]
     t_jac = time.perf_counter() - t0

@@ -15,10 +15,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._parameters import ParameterSet
-from ._registry import get_mechanism
 from ._symbolic import CompiledLeg, compile_leg, stack_columns
 from ._types import MechanismSpec
-from .exceptions import ConvergenceError, DataError, UnreachablePoseError
+from .exceptions import ConvergenceError, DataError, PluginError, PmcalError, UnreachablePoseError
 
 __all__ = ["KinematicModel", "LegDerivatives", "build_model"]
 
@@ -138,7 +137,19 @@ class KinematicModel:
         if margin < 0 or margin >= 1:
             raise DataError(f"the conditioning margin must be in [0, 1), got {margin}")
         if margin not in self._workspaces:
-            self._workspaces[margin] = self.spec.workspace(self, margin)
+            from ._workspace import Workspace, call_workspace
+
+            try:
+                ws = call_workspace(self, margin)
+            except PmcalError:
+                raise
+            except Exception as exc:  # a plugin's bug: named, not a traceback
+                raise PluginError(f"{self.name}: the plugin's workspace callback failed for margin {margin}: "
+                                  f"{type(exc).__name__}: {exc}") from exc
+            if not isinstance(ws, Workspace):
+                raise PluginError(f"{self.name}: the plugin's workspace callback returned {type(ws).__name__}, "
+                                  "not a pmcal.Workspace (DiscWorkspace, BoxWorkspace or a subclass)")
+            self._workspaces[margin] = ws
         return self._workspaces[margin]
 
     def with_nominal(self, nominal: ParameterSet) -> KinematicModel:
@@ -571,21 +582,11 @@ class KinematicModel:
 
 
 _MODELS: dict[int, tuple[MechanismSpec, KinematicModel]] = {}
-_RESTORED: dict[str, KinematicModel] = {}
 
 
 def _restore_model(spec: MechanismSpec, nominal: ParameterSet, workspaces: dict, fixed=None) -> KinematicModel:
-    """Unpickle a model: one rebuild per mechanism and process."""
-    try:
-        registered = get_mechanism(spec.name)
-    except Exception:
-        registered = None
-    if registered is not None and registered == spec:
-        base = build_model(spec.name)
-    else:
-        base = _RESTORED.get(spec.name)
-        if base is None or base.spec != spec:
-            base = _RESTORED[spec.name] = KinematicModel(spec)
+    """Unpickle a model: one build per specification and process (the spec arrives by value)."""
+    base = model_for_spec(spec)
     model = base.with_nominal(nominal)
     if fixed is not None:
         model = model.with_fixed(fixed)
@@ -594,26 +595,22 @@ def _restore_model(spec: MechanismSpec, nominal: ParameterSet, workspaces: dict,
     return model
 
 
-def build_model(mechanism: str | MechanismSpec) -> KinematicModel:
-    """The numeric model of a mechanism, built once per specification and cached.
+def model_for_spec(spec: MechanismSpec, *, plugin: str = "<direct>") -> KinematicModel:
+    """The numeric model of a specification, built once per specification and cached.
 
-    Parameters
-    ----------
-    mechanism : str or MechanismSpec
-        A registered mechanism's name, or a specification (validated first).
+    A specification seen for the first time is validated; an equal specification (e.g. one that
+    arrived by pickling in a worker process) reuses the model already built.
     """
-    if isinstance(mechanism, str):
-        spec = get_mechanism(mechanism)
-    else:
-        from ._validate import validate_spec
-
-        spec = mechanism
-        if id(spec) not in _MODELS:
-            validate_spec(spec, plugin="<direct>")
     hit = _MODELS.get(id(spec))
     if hit is not None and hit[0] is spec:
         return hit[1]
+    for other, model in _MODELS.values():
+        if other.name == spec.name and other == spec:
+            _MODELS[id(spec)] = (spec, model)
+            return model
+    from ._validate import validate_spec
+
+    validate_spec(spec, plugin=plugin)
     model = KinematicModel(spec)
     _MODELS[id(spec)] = (spec, model)
     return model
-

@@ -28,12 +28,15 @@ import os
 import warnings
 from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import pluggy
 
 from . import hookspecs
 from ._types import MechanismSpec
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ._model import KinematicModel
 from ._validate import validate_spec
 from .exceptions import (
     DuplicateMechanismError,
@@ -45,6 +48,7 @@ from .exceptions import (
 from .plugin import ENTRY_POINT_GROUP, PROJECT_NAME
 
 __all__ = [
+    "build_model",
     "Registry",
     "PluginInfo",
     "PluginFailure",
@@ -278,3 +282,23 @@ def list_mechanisms() -> list[tuple[str, PluginInfo]]:
     """Registered mechanisms with their providers, sorted by name."""
     reg = get_registry()
     return [(n, reg.provider(n)) for n in reg.names()]
+
+
+def build_model(mechanism: str | MechanismSpec) -> KinematicModel:
+    """The numeric model of a mechanism, built once per specification and cached.
+
+    Parameters
+    ----------
+    mechanism : str or MechanismSpec
+        A registered mechanism's name (looked up in the plugin registry), or a specification
+        (validated first).
+
+    Returns
+    -------
+    KinematicModel
+    """
+    from ._model import model_for_spec
+
+    if isinstance(mechanism, str):
+        return model_for_spec(get_mechanism(mechanism), plugin=get_registry().provider(mechanism).plugin)
+    return model_for_spec(mechanism)

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import math
+import warnings
 
 import sympy
 
-from ._types import MechanismSpec
-from .exceptions import SpecError
+from ._types import Joint, MechanismSpec
+from .exceptions import SpecError, SpecWarning
 
 
 def _free_names(expr) -> set[str]:
@@ -96,4 +97,51 @@ def validate_spec(spec: MechanismSpec, plugin: str = "<unknown>") -> None:
     if spec.home is not None and len(spec.home) != len(pose):
         raise SpecError(f"{where}: home pose has {len(spec.home)} values, the pose has {len(pose)} coordinates")
     if not callable(spec.workspace):
-        raise SpecError(f"{where}: workspace must be a callable workspace(model, margin)")
+        raise SpecError(f"{where}: workspace must be a callable workspace(context) returning a pmcal.Workspace")
+    from ._workspace import check_workspace_signature
+
+    check_workspace_signature(spec, plugin)
+    _check_chain(spec, where)
+    _check_ik(spec, where)
+
+
+def _check_chain(spec: MechanismSpec, where: str) -> None:
+    """Joint kinds are known ones, and at most one joint of the chain is actuated."""
+    kinds = Joint.FREEDOMS
+    for joint in spec.leg.chain:
+        if joint.kind not in kinds:
+            close = [k for k in kinds if k == str(joint.kind).strip().upper()]
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise SpecError(
+                f"{where}: joint {joint.name!r} of the leg chain has kind {joint.kind!r}{hint}; the kinds are "
+                + ", ".join(f"{k!r} ({_KIND_NAMES[k]})" for k in kinds)
+            )
+
+
+_KIND_NAMES = {"R": "revolute", "P": "prismatic", "U": "universal", "S": "spherical", "C": "cylindrical"}
+
+
+def _check_ik(spec: MechanismSpec, where: str) -> None:
+    """Warn when the working mode's inverse kinematics is Newton from zero on a multi-root constraint.
+
+    Without a closed form or a seed, Newton's method starts from ``q = 0`` and may converge to
+    another working mode (another root of ``f(r, q, phi) = 0`` in ``q``) at some poses; only a
+    constraint of degree one in ``q`` has a single root.
+    """
+    leg = spec.leg
+    branch = next((b for b in leg.ik_branches if b.name == spec.working_mode), None)
+    if branch is not None and (branch.solution is not None or branch.seed is not None):
+        return
+    q = leg.joint.symbol
+    f = sympy.sympify(leg.constraint)
+    try:
+        single_root = sympy.Poly(f, q).degree() == 1
+    except sympy.PolynomialError:
+        single_root = False
+    if not single_root:
+        warnings.warn(
+            f"{where}: the working mode {spec.working_mode!r} has neither a closed-form inverse kinematics nor a "
+            f"Newton seed, and the constraint has several roots in {q.name!r}: Newton's method from {q.name} = 0 may "
+            "converge to another working mode at some poses; give IKBranch(solution=...) or IKBranch(seed=...)",
+            SpecWarning, stacklevel=4,
+        )

@@ -10,21 +10,137 @@ model's usability test) for any other.
 
 from __future__ import annotations
 
+import inspect
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from scipy.stats import qmc
 
+from ._deprecation import warn_deprecated
 from .exceptions import WorkspaceError
 
 if TYPE_CHECKING:  # pragma: no cover
     from ._model import KinematicModel
     from ._parameters import ParameterSet
+    from ._types import MechanismSpec
 
-__all__ = ["Workspace", "DiscWorkspace", "BoxWorkspace", "maximal_inscribed_disc", "inscribed_radius"]
+__all__ = [
+    "Workspace",
+    "DiscWorkspace",
+    "BoxWorkspace",
+    "WorkspaceContext",
+    "maximal_inscribed_disc",
+    "inscribed_radius",
+    "call_workspace",
+]
+
+
+def _halton(d: int):
+    from scipy.stats import qmc  # imported where it is used: it is slow to import
+
+    return qmc.Halton(d=d, scramble=True, seed=GRID_SEED)
+
+
+class WorkspaceContext:
+    """What a plugin's workspace callback receives: the nominal kinematics, conditioning and margin.
+
+    A plugin states its usable workspace as ``workspace(context) -> Workspace``; the context
+    gives the mechanism's nominal kinematics (inverse kinematics, reachability, the
+    conditioning index, the singularity measures, the assembly-mode label and the usability
+    test) and the conditioning ``margin`` asked for, and nothing else of pmcal's internals.
+    :func:`maximal_inscribed_disc`, :func:`inscribed_radius` and :class:`BoxWorkspace` accept it
+    where they accept a model. Methods take the parameters as the model's do (default: the
+    nominal ones).
+
+    Attributes
+    ----------
+    spec : MechanismSpec
+        The plugin's own specification.
+    name : str
+    legs, pose_names, parameter_names : tuple of str
+    n_legs, n_pose, n_params : int
+    nominal : ParameterSet
+        The parameters the workspace is built for.
+    margin : float
+        The minimum conditioning index of the usable poses.
+    home : tuple of float or None
+        The spec's home pose.
+    characteristic_length : float or None
+        The spec's length homogenising the conditioning index (m).
+    """
+
+    def __init__(self, model: KinematicModel, margin: float):
+        self._model = model
+        self.margin = float(margin)
+        self.spec: MechanismSpec = model.spec
+        self.name = model.name
+        self.legs, self.pose_names, self.parameter_names = model.legs, model.pose_names, model.parameter_names
+        self.n_legs, self.n_pose, self.n_params = model.n_legs, model.n_pose, model.n_params
+        self.nominal = model.nominal
+        self.home = model.spec.home
+        self.characteristic_length = model.spec.characteristic_length
+
+    def __repr__(self) -> str:
+        return f"WorkspaceContext({self.name!r}, margin={self.margin:g})"
+
+    def _params(self, params):
+        return self.nominal if params is None else params
+
+    def inverse(self, poses, params: ParameterSet | None = None) -> np.ndarray:
+        """Joint readings ``(N, n_legs)`` at N poses (raises for an unreachable pose)."""
+        return self._model.inverse(poses, self._params(params))
+
+    def reachable(self, poses, params: ParameterSet | None = None) -> np.ndarray:
+        """Mask ``(N,)`` of the poses every leg reaches in the working mode."""
+        return self._model.reachable(poses, self._params(params))
+
+    def conditioning(self, poses, params: ParameterSet | None = None, q=None) -> np.ndarray:
+        """The conditioning index (inverse condition number of ``dq/dr``, homogenised) at N poses."""
+        return self._model.conditioning(poses, self._params(params), q)
+
+    def singularity(self, poses, params: ParameterSet | None = None, q=None) -> dict[str, np.ndarray]:
+        """The singularity measures of :meth:`pmcal.KinematicModel.singularity`."""
+        return self._model.singularity(poses, self._params(params), q)
+
+    def assembly_sign(self, pose, params: ParameterSet | None = None) -> float:
+        """The assembly-mode label (sign of ``det df/dr``) at one pose."""
+        return self._model.assembly_sign(pose, self._params(params))
+
+    def usable(self, poses, params: ParameterSet | None = None, margin: float | None = None, reference=None, *,
+               sign: float | None = None) -> np.ndarray:
+        """Mask of usable poses (reach, conditioning at least ``margin``, assembly mode), as the model's."""
+        return self._model.usable(poses, self._params(params), self.margin if margin is None else margin,
+                                  reference, sign=sign)
+
+
+def _takes_context(fn: Callable) -> bool:
+    """Whether a workspace callback has the ``workspace(context)`` signature (one required argument)."""
+    try:
+        sig = inspect.signature(fn)
+    except (TypeError, ValueError):  # a builtin or C callable: assume the current signature
+        return True
+    positional = [p for p in sig.parameters.values()
+                  if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD) and p.default is p.empty]
+    return len(positional) <= 1
+
+
+def check_workspace_signature(spec: MechanismSpec, plugin: str) -> None:
+    """Warn (DeprecationWarning) when a spec's workspace callback has the old ``(model, margin)`` form."""
+    if not _takes_context(spec.workspace):
+        warn_deprecated(
+            f"plugin {plugin!r}, mechanism {spec.name!r}: the workspace callback workspace(model, margin) is "
+            "deprecated; define workspace(context) and use context.margin and the context's kinematics "
+            "(pmcal.WorkspaceContext)", stacklevel=4)
+
+
+def call_workspace(model: KinematicModel, margin: float) -> Workspace:
+    """Call the spec's workspace callback with a :class:`WorkspaceContext` (or, deprecated, the model)."""
+    fn = model.spec.workspace
+    if _takes_context(fn):
+        return fn(WorkspaceContext(model, margin))
+    return fn(model, margin)
 
 #: Seed of the scrambled Halton sequence of :meth:`BoxWorkspace.grid` and
 #: :meth:`BoxWorkspace.usable_fraction` (fixed: the grid never changes).
@@ -118,13 +234,14 @@ class BoxWorkspace(Workspace):
 
         return pmcal.BoxWorkspace(model, lower=(-0.1, -0.1, -0.3), upper=(0.1, 0.1, 0.3), margin=margin)
 
-    Subclasses may override ``_usable(poses)`` (a mask over poses already inside the box) and
-    ``_assembly_sign(pose)`` with faster or stricter tests (leg length limits, joint angles).
+    Subclasses may override :meth:`usable` (a mask over poses already inside the box),
+    :meth:`assembly_sign` and :meth:`conditioning` with faster or stricter tests (leg length
+    limits, joint angles); those are the extension points.
 
     Parameters
     ----------
-    model : pmcal.KinematicModel
-        The mechanism's model.
+    model : pmcal.WorkspaceContext or pmcal.KinematicModel
+        The workspace callback's context (or a model).
     lower, upper : sequence of float
         Bounds of the box, one per pose coordinate in the spec's order and units (m or rad);
         inclusive.
@@ -179,7 +296,7 @@ class BoxWorkspace(Workspace):
             self.characteristic_length = model.spec.characteristic_length
         self._fraction: float | None = None
         self._sign: float | None = None  # no assembly-mode test while the reference's sign is computed
-        self._sign = self._assembly_sign(self.reference)
+        self._sign = self.assembly_sign(self.reference)
         if not self.contains(self.reference[None, :])[0]:
             cond = float(self.conditioning(self.reference[None, :])[0])
             raise WorkspaceError(
@@ -188,18 +305,26 @@ class BoxWorkspace(Workspace):
                 f"{cond:.3g}); lower the margin or choose another reference pose"
             )
 
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        for old, new in (("_usable", "usable"), ("_assembly_sign", "assembly_sign")):
+            if old in cls.__dict__ and new not in cls.__dict__:  # a subclass written against the old names
+                warn_deprecated(f"{cls.__name__}.{old} overrides a private method of pmcal.BoxWorkspace, which is "
+                                f"deprecated: override {new}() instead", stacklevel=3)
+                setattr(cls, new, cls.__dict__[old])
+
     def __getstate__(self) -> dict[str, Any]:
         state = dict(self.__dict__)
         state["_model"] = None  # rebuilt from the spec on demand
         return state
 
     @property
-    def model(self) -> KinematicModel:
-        """The model the workspace tests usability with (rebuilt from the spec after unpickling)."""
+    def model(self) -> KinematicModel | WorkspaceContext:
+        """The kinematics the workspace tests usability with (rebuilt from the spec after unpickling)."""
         if self._model is None:
-            from ._model import build_model
+            from ._model import model_for_spec
 
-            self._model = build_model(self._spec)
+            self._model = model_for_spec(self._spec)
         return self._model
 
     # -- the predicate ---------------------------------------------------------------------------
@@ -208,15 +333,27 @@ class BoxWorkspace(Workspace):
 
         return _as_poses(poses, len(self.pose_names), self.pose_names)
 
-    def _assembly_sign(self, pose: np.ndarray) -> float | None:
-        """Assembly-mode label of ``pose`` (the sign of ``det df/dr``; None if not square)."""
+    def assembly_sign(self, pose: np.ndarray) -> float | None:
+        """Assembly-mode label of ``pose`` (the sign of ``det df/dr``; None if not square).
+
+        An extension point: override it with a faster or mechanism-specific label.
+        """
         if self.model.n_legs != self.model.n_pose:
             return None
         return self.model.assembly_sign(pose, self.params)
 
-    def _usable(self, poses: np.ndarray) -> np.ndarray:
-        """Mask of the usable poses among poses inside the box."""
+    def usable(self, poses: np.ndarray) -> np.ndarray:
+        """Mask of the usable poses among poses inside the box, shape ``(N,)``.
+
+        An extension point: override it with a faster or stricter test (leg length limits, joint
+        angles); the assembly-mode label of the reference pose is ``self.reference_sign``.
+        """
         return self.model.usable(poses, self.params, self.margin, sign=self._sign)
+
+    @property
+    def reference_sign(self) -> float | None:
+        """The assembly-mode label every usable pose shares (that of the reference pose)."""
+        return self._sign
 
     def conditioning(self, poses) -> np.ndarray:
         """Conditioning index (dimensionless, in ``[0, 1]``) at N poses."""
@@ -234,7 +371,7 @@ class BoxWorkspace(Workspace):
         out = self.in_box(p)
         idx = np.flatnonzero(out)
         if idx.size:
-            out[idx] = self._usable(p[idx])
+            out[idx] = self.usable(p[idx])
         return out
 
     # -- sampling --------------------------------------------------------------------------------
@@ -243,7 +380,7 @@ class BoxWorkspace(Workspace):
 
     def usable_fraction(self, n: int = 100_000) -> float:
         """Fraction of the box that is usable, estimated on ``n`` scrambled Halton points."""
-        halton = qmc.Halton(d=len(self.pose_names), scramble=True, seed=GRID_SEED)
+        halton = _halton(len(self.pose_names))
         return float(self.contains(self._uniform_box(halton.random(n))).mean())
 
     def _acceptance(self) -> float:
@@ -290,7 +427,7 @@ class BoxWorkspace(Workspace):
         points are taken in order and filtered by :meth:`contains`, so ``grid(n)`` is the first
         ``n`` rows of ``grid(n + 1)``.
         """
-        halton = qmc.Halton(d=len(self.pose_names), scramble=True, seed=GRID_SEED)
+        halton = _halton(len(self.pose_names))
         return self._filtered(n, halton.random, "the grid")
 
     def describe(self) -> dict[str, Any]:

@@ -25,6 +25,7 @@ __all__ = [
     "ParameterFileError",
     "PmcalWarning",
     "PluginWarning",
+    "SpecWarning",
 ]
 
 
@@ -142,3 +143,7 @@ class PmcalWarning(UserWarning):
 
 class PluginWarning(PmcalWarning):
     """A plugin failed to load and was skipped (non-strict discovery)."""
+
+
+class SpecWarning(PmcalWarning):
+    """A mechanism specification is accepted but risky (e.g. an inverse kinematics by Newton without a seed)."""

@@ -117,7 +117,7 @@ def plot_parameter_errors(results: Mapping[str, CalibrationResult], path) -> Pat
 
 
 def _param_units(result: CalibrationResult) -> list[str]:
-    from ._model import build_model
+    from ._registry import build_model
 
     try:
         return [p.unit for p in build_model(result.mechanism).spec.leg.parameters]

@@ -24,7 +24,8 @@ from collections.abc import Callable, Iterable
 import numpy as np
 import sympy
 
-from ._model import KinematicModel, build_model
+from ._model import KinematicModel
+from ._registry import build_model
 from ._structure import check_symmetric, mobility
 from ._types import MechanismSpec
 from ._validate import validate_spec

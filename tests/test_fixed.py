@@ -105,7 +105,7 @@ SPEC = MechanismSpec(
     ),
     working_mode="positive length",
     assembly_mode="P above the base line",
-    workspace=lambda model, margin: pmcal.DiscWorkspace((0.0, 0.6), 0.25, margin),
+    workspace=lambda context: pmcal.DiscWorkspace((0.0, 0.6), 0.25, context.margin),
     home=(0.0, 0.6),
     noise=NoiseModel(pose=1e-5, joint=1e-5),
     idle_freedoms=1,

@@ -332,7 +332,7 @@ def test_grid_is_deterministic_and_nested(model, ws):
     assert ws.contains(g1).all()
     np.testing.assert_array_equal(g1, model.workspace().grid(300))
     np.testing.assert_array_equal(ws.grid(301)[:300], g1)
-    np.testing.assert_array_equal(G.workspace(model, G.DEFAULT_MARGIN).grid(300), g1)  # fresh object
+    np.testing.assert_array_equal(G.workspace(pmcal.WorkspaceContext(model, G.DEFAULT_MARGIN)).grid(300), g1)  # fresh object
 
 
 def test_describe_is_json_ready(ws):

@@ -116,9 +116,11 @@ def test_redundant_parameters_are_named(model5r):
     leg = pmcal_planar5r.LEG
     theta = leg.parameters[4].symbol * leg.joint.symbol + leg.parameters[5].symbol + delta
     l, L, Ax, Ay = (p.symbol for p in leg.parameters[:4])
+    gamma = leg.parameters[5].symbol
     f = (x - l * sympy.cos(theta) - Ax) ** 2 + (y - l * sympy.sin(theta) - Ay) ** 2 - L**2
     new_leg = dataclasses.replace(
-        leg, constraint=f, parameters=(*leg.parameters, pmcal.Parameter(delta, "rad", "second offset")), ik_branches=())
+        leg, constraint=f, parameters=(*leg.parameters, pmcal.Parameter(delta, "rad", "second offset")),
+        ik_branches=(pmcal.IKBranch("x", solution=leg.ik_branches[0].solution.subs(gamma, gamma + delta)),))
     legs = tuple(pmcal.LegData(d.name, {**d.nominal, "delta": 0.0}) for d in pmcal_planar5r.SPEC.legs)
     spec = dataclasses.replace(pmcal_planar5r.SPEC, name="redundant-5r", leg=new_leg, legs=legs, working_mode="x")
     model = pmcal.build_model(spec)

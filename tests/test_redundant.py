@@ -43,8 +43,8 @@ def _legs():
     return tuple(out)
 
 
-def workspace(model, margin):
-    return pmcal.DiscWorkspace((0.0, 0.0), 0.5, margin)
+def workspace(context):
+    return pmcal.DiscWorkspace((0.0, 0.0), 0.5, context.margin)
 
 
 SPEC = MechanismSpec(

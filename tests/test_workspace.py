@@ -45,8 +45,8 @@ def _legs():
     return tuple(out)
 
 
-def box_workspace(model, margin):
-    return pmcal.BoxWorkspace(model, LOWER, UPPER, margin)
+def box_workspace(context):
+    return pmcal.BoxWorkspace(context, LOWER, UPPER, context.margin)
 
 
 SPEC = MechanismSpec(
@@ -144,6 +144,6 @@ class _PlainBox(pmcal.Workspace):
 
 
 def test_the_kit_catches_an_unfiltered_workspace():
-    spec = dataclasses.replace(SPEC, name="test-3rpr-plain", workspace=lambda model, margin: _PlainBox())
+    spec = dataclasses.replace(SPEC, name="test-3rpr-plain", workspace=lambda context: _PlainBox())
     with pytest.raises(AssertionError, match="less well conditioned than the workspace's margin 0.3"):
         pmcal.testing.check_workspace(spec)

@@ -39,9 +39,9 @@ def forward(qs, phis):
     return np.array([a1x, a1y]) + a[:, None] * e + h[:, None] * np.array([-e[1], e[0]])
 
 
-def workspace(model, margin):
+def workspace(context):
     """The maximal inscribed disc centred on the symmetry axis x = 0, above the base."""
-    return pmcal.maximal_inscribed_disc(model, model.nominal, margin, axis_point=(0.0, 0.0), span=(0.1, 1.5))
+    return pmcal.maximal_inscribed_disc(context, context.nominal, context.margin, axis_point=(0.0, 0.0), span=(0.1, 1.5))
 
 
 SPEC = MechanismSpec(

@@ -216,27 +216,26 @@ LENGTH_LIMITS = (L0 - STROKE / 2, L0 + STROKE / 2)
 NOISE = NoiseModel(pose=(1e-5, 1e-5, 1e-5, 1e-4, 1e-4, 1e-4), joint=1e-6)
 
 
-def workspace(model: pmcal.KinematicModel, margin: float) -> GoughWorkspace:
+def workspace(context: pmcal.WorkspaceContext) -> GoughWorkspace:
     """The usable workspace for the nominal parameters: the pose box filtered (module docstring).
 
     Parameters
     ----------
-    model : pmcal.KinematicModel
-        A model of a spec built by :func:`make_spec`.
-    margin : float
-        Minimum homogenised conditioning index (dimensionless).
+    context : pmcal.WorkspaceContext
+        Of a spec built by :func:`make_spec`; ``context.margin`` is the minimum homogenised
+        conditioning index (dimensionless).
     """
-    extras = model.spec.extras
+    extras = context.spec.extras
     limits = extras["leg_length_limits"]
     return GoughWorkspace(
-        model,
-        model.nominal,
+        context,
+        context.nominal,
         extras["box_lower"],
         extras["box_upper"],
-        [limits[leg] for leg in model.legs],
-        margin,
+        [limits[leg] for leg in context.legs],
+        context.margin,
         characteristic_length=extras["characteristic_length"],
-        reference=model.spec.home,
+        reference=context.spec.home,
     )
 
 

@@ -34,7 +34,7 @@ from pmcal import WorkspaceError
 from ._rotation import rotation
 
 if TYPE_CHECKING:  # pragma: no cover
-    from pmcal import KinematicModel, ParameterSet
+    from pmcal import ParameterSet, WorkspaceContext
 
 __all__ = ["GoughWorkspace"]
 
@@ -127,8 +127,8 @@ class GoughWorkspace(pmcal.BoxWorkspace):
 
     Parameters
     ----------
-    model : pmcal.KinematicModel
-        The Gough-Stewart model.
+    model : pmcal.WorkspaceContext
+        The workspace callback's context (or a model) of the Gough-Stewart mechanism.
     params : pmcal.ParameterSet
         The parameters the workspace is built for (the nominal ones).
     lower, upper : sequence of float
@@ -147,7 +147,7 @@ class GoughWorkspace(pmcal.BoxWorkspace):
 
     def __init__(
         self,
-        model: KinematicModel,
+        model: WorkspaceContext,
         params: ParameterSet,
         lower: Sequence[float],
         upper: Sequence[float],
@@ -214,7 +214,7 @@ class GoughWorkspace(pmcal.BoxWorkspace):
         G = np.nan_to_num(G, nan=0.0, posinf=0.0, neginf=0.0)
         return lengths, _inverse_condition(G), np.sign(np.linalg.det(G))
 
-    def _assembly_sign(self, pose: np.ndarray) -> float:
+    def assembly_sign(self, pose: np.ndarray) -> float:
         return float(self._evaluate(np.atleast_2d(pose))[2][0])
 
     def conditioning(self, poses) -> np.ndarray:
@@ -225,7 +225,7 @@ class GoughWorkspace(pmcal.BoxWorkspace):
         """Leg lengths ``rho0 + g q`` (m) at N poses, shape ``(N, n_legs)``."""
         return self._kinematics(self._as_poses(poses))[0]
 
-    def _usable(self, p: np.ndarray) -> np.ndarray:
+    def usable(self, p: np.ndarray) -> np.ndarray:
         """Mask of the usable poses among poses of the box (strokes, conditioning, mode)."""
         lengths, G = self._kinematics(p)
         lo, hi = self.length_limits[:, 0], self.length_limits[:, 1]

@@ -93,9 +93,9 @@ def forward(qs: np.ndarray, phis: list[np.ndarray]) -> np.ndarray:
     return B[0] + a[:, None] * e + h[:, None] * n
 
 
-def workspace(model: pmcal.KinematicModel, margin: float) -> pmcal.DiscWorkspace:
+def workspace(context: pmcal.WorkspaceContext) -> pmcal.DiscWorkspace:
     """The MIW for the nominal parameters: the largest usable disc centred on x = 0."""
-    return pmcal.maximal_inscribed_disc(model, model.nominal, margin, axis_point=(0.0, 0.0), span=(0.05, 2.0))
+    return pmcal.maximal_inscribed_disc(context, context.nominal, context.margin, axis_point=(0.0, 0.0), span=(0.05, 2.0))
 
 
 SPEC = MechanismSpec(

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .._io import read_measurements, read_parameters, write_parameters, write_plan
-from .._model import build_model
+from .._registry import build_model
 from .._types import NoiseModel
 from .._workflow import design_plan, evaluate_parameters, identify_measurements, predicted_error_map
 from ..exceptions import DataError

@@ -5,8 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from .._model import build_model
-from .._registry import get_registry
+from .._registry import build_model, get_registry
 from .._structure import mobility
 from ._model_args import add_mechanism_arguments
 

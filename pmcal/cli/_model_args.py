@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from .._model import KinematicModel, build_model
+from .._model import KinematicModel
+from .._registry import build_model
 
 
 def add_mechanism_arguments(p: argparse.ArgumentParser, *, fix: bool = True) -> None:

@@ -18,8 +18,9 @@ from typing import Any
 import numpy as np
 
 from .._executors import EXECUTORS, make_executor
-from .._model import KinematicModel, build_model
+from .._model import KinematicModel
 from .._pipeline import COMPARED, CalibrationResult
+from .._registry import build_model
 from .._strategies import STRATEGIES as STRATEGY_TABLE
 from .._studies import real_parameters, run_simulation, stated_noise
 from .._types import NoiseModel

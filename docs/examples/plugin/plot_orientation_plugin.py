@@ -50,9 +50,9 @@ def legs():
     return tuple(out)
 
 
-def workspace(model, margin):
+def workspace(context):
     """x, y within 0.1 m of the centre, the platform turned by 0.4 to 1.0 rad (see below why)."""
-    return pmcal.BoxWorkspace(model, lower=(-0.1, -0.1, 0.4), upper=(0.1, 0.1, 1.0), margin=margin)
+    return pmcal.BoxWorkspace(context, lower=(-0.1, -0.1, 0.4), upper=(0.1, 0.1, 1.0), margin=context.margin)
 
 
 SPEC = MechanismSpec(
