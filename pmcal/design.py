@@ -7,19 +7,17 @@ poses to measure is the "active calibration" problem of Sun & Hollerbach: pick `
 poses from a candidate pool so that the information matrix ``M = sum_j B_j^T B_j`` is as
 informative as possible.
 
-Two criteria are offered:
+The criterion is an object looked up in the table :data:`CRITERIA` (see
+:mod:`pmcal._criteria`, where each built-in criterion is documented): ``"O1"`` (alias ``"D"``,
+``log det M``), ``"I"`` (``trace(W M^-1)``, minimised) and the observability indices ``"O2"``
+.. ``"O5"`` of the paper notes. A new criterion is a :class:`DesignCriterion` subclass,
+registered with ``CRITERIA.register`` or passed as an instance.
 
-``"O1"`` (or ``"D"``)
-    maximise ``log det M``; at a fixed number of rows this maximises the observability index
-    ``O1`` of Borm & Menq.
-``"I"``
-    minimise ``trace(W M^-1)`` where ``W`` is the workspace average of the positioning-error
-    sensitivity ``J^T J`` (the average predicted variance of the end-effector error).
-
-:func:`exchange_design` runs a Fedorov-type add/drop exchange whose scores are computed for
-the whole pool at once with Sherman-Morrison-Woodbury updates of ``M^-1``;
-:func:`naive_exchange_design` runs the same algorithm with the same random starts but rescores
-every candidate from an SVD of its stacked matrix (a baseline); :func:`exhaustive_design`
+:func:`exchange_design` runs a Fedorov-type add/drop exchange whose scores come from the
+criterion's incremental scorer (Fedorov's bookkeeping of ``B_c M^-1 B_c^T`` for ``O1``/``D``,
+Woodbury updates of ``M^-1`` for ``I``, batched evaluation of every ``M +- B_c^T B_c`` for the
+others); :func:`naive_exchange_design` runs the same algorithm with the same random starts but
+rescores every candidate from its whole stacked matrix (a baseline); :func:`exhaustive_design`
 enumerates every combination of a small pool.
 """
 
@@ -27,27 +25,45 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from ._criteria import (
+    CRITERIA,
+    DesignCriterion,
+    DesignScorer,
+    DOptimal,
+    SpectralCriterion,
+    _in_chunks,
+    _logdet_change,
+    _quad_forms,
+    get_criterion,
+)
 from .exceptions import DataError, IdentifiabilityError
 
 __all__ = [
     "DesignResult",
+    "DesignCriterion",
+    "SpectralCriterion",
+    "DesignScorer",
+    "CRITERIA",
+    "get_criterion",
     "observability_indices",
     "exchange_design",
     "naive_exchange_design",
     "exhaustive_design",
 ]
 
-_CRITERIA = {"O1": "D", "D": "D", "I": "I"}
 _RIDGE = 1e-10  # relative ridge that gets a singular random start going
-_REFACTOR_EVERY = 50  # exchanges between from-scratch refactorizations of M^-1
+_REFACTOR_EVERY = 50  # exchanges between from-scratch refactorizations of the scorer
 _IMPROVE_TOL = 1e-10  # relative improvement below which an exchange does not count
 _EXHAUSTIVE_MAX = 200_000
 _CHUNK = 20_000
+
+_ScorerFactory = Callable[[DesignCriterion, np.ndarray, np.ndarray, "np.ndarray | None"], DesignScorer]
 
 
 @dataclass(frozen=True)
@@ -59,10 +75,16 @@ class DesignResult:
     indices : numpy.ndarray
         Sorted (read-only) integer array of the chosen rows of the candidate pool.
     criterion : str
-        The criterion optimised, ``"O1"``, ``"D"`` or ``"I"``, as requested.
+        The criterion optimised, as requested: its name in :data:`CRITERIA` (``"O1"``, ``"D"``,
+        ``"I"``, ``"O2"`` .. ``"O5"``, or a registered third-party name, in the table's spelling),
+        or the ``name`` of the :class:`DesignCriterion` instance given.
     value : float
-        ``log det M`` for ``"O1"``/``"D"``, ``trace(W M^-1)`` for ``"I"``, of the chosen design
-        (no ridge), with ``M = sum_j B_j^T B_j``.
+        The criterion's figure of the chosen design (no ridge), with ``M = sum_j B_j^T B_j`` in
+        the original units (:meth:`DesignCriterion.result_value`): ``log det M`` for
+        ``"O1"``/``"D"``, ``trace(W M^-1)`` for ``"I"`` (positive, smaller is better), the index
+        itself for ``"O2"`` .. ``"O5"`` (``O2 = s_min/s_max``, ``O3 = s_min``,
+        ``O4 = s_min^2/s_max``, ``O5 = 1/sum(1/s_i)``, larger is better), and the criterion's
+        :meth:`~DesignCriterion.value` for a third-party criterion unless it says otherwise.
     observability : dict of str to float
         Observability indices ``"O1"`` .. ``"O5"`` of the chosen stacked matrix, see
         :func:`observability_indices`.
@@ -74,8 +96,8 @@ class DesignResult:
         True if the best start stopped because no exchange improves the criterion, False if it
         stopped at ``max_iter``.
     history : numpy.ndarray
-        Criterion value after each exchange of the best start (length ``exchanges``; computed
-        with the start-up ridge while one was in use).
+        Criterion figure (as in ``value``) after each exchange of the best start (length
+        ``exchanges``; computed with the start-up ridge while one was in use).
     """
 
     indices: np.ndarray
@@ -111,19 +133,13 @@ def _as_pool(pool: Any) -> np.ndarray:
     return arr
 
 
-def _canonical(criterion: Any) -> str:
-    if not isinstance(criterion, str) or criterion.upper() not in _CRITERIA:
-        raise DataError(f"unknown criterion {criterion!r}; expected one of 'O1', 'D', 'I'")
-    return _CRITERIA[criterion.upper()]
-
-
-def _check_prediction(prediction: Any, kind: str, n: int) -> np.ndarray | None:
-    if kind != "I":
+def _check_prediction(prediction: Any, criterion: DesignCriterion, n: int) -> np.ndarray | None:
+    if not criterion.needs_prediction:
         return None
     if prediction is None:
         raise DataError(
-            f"criterion 'I' needs prediction=W, a symmetric PSD ({n}, {n}) matrix (the workspace"
-            " average of J^T J); none was given"
+            f"criterion {criterion.name!r} needs prediction=W, a symmetric PSD ({n}, {n}) matrix "
+            "(for 'I': the workspace average of J^T J); none was given"
         )
     w = np.asarray(prediction, dtype=float)
     if w.shape != (n, n):
@@ -134,10 +150,9 @@ def _check_prediction(prediction: Any, kind: str, n: int) -> np.ndarray | None:
     if np.abs(w - w.T).max() > 1e-10 * scale:
         raise DataError("prediction is not symmetric; expected a symmetric PSD matrix")
     w = 0.5 * (w + w.T)
-    if np.linalg.eigvalsh(w)[0] < -1e-10 * scale:
-        raise DataError(
-            f"prediction has a negative eigenvalue {np.linalg.eigvalsh(w)[0]:.3g}; expected PSD"
-        )
+    lam_min = float(np.linalg.eigvalsh(w)[0])
+    if lam_min < -1e-10 * scale:
+        raise DataError(f"prediction has a negative eigenvalue {lam_min:.3g}; expected PSD")
     return w
 
 
@@ -240,178 +255,117 @@ def observability_indices(C: Any) -> dict[str, float]:
 
 
 # --------------------------------------------------------------------------------------------
-# scoring
+# baseline scorers
 # --------------------------------------------------------------------------------------------
 
 
-def _logdet_update(blocks: np.ndarray, minv: np.ndarray, sign: int) -> np.ndarray:
-    """``log det(I + sign B M^-1 B^T)`` for every block: the change of ``log det M``.
+class _NaiveScorer(DesignScorer):
+    """Rescores every candidate from its whole stacked matrix (the equivalence baseline).
 
-    ``sign = +1`` scores adding each block to ``M``, ``sign = -1`` removing it (``M`` must then
-    contain it). Returns ``-inf`` where the updated matrix is not positive definite.
+    Each candidate's information matrix is recomputed from all its rows (the design's, the
+    candidate's and the ridge rows ``sqrt(ridge) I``) and evaluated by the criterion, batched
+    over the candidates: no incremental bookkeeping at all.
     """
-    g = blocks @ minv  # (P, b, n)
-    if blocks.shape[1] == 1:
-        arg = 1.0 + sign * np.einsum("pi,pi->p", g[:, 0], blocks[:, 0])
-        out = np.full(arg.shape, -np.inf)
-        ok = arg > 0.0
-        out[ok] = np.log(arg[ok])
-        return out
-    s = g @ blocks.transpose(0, 2, 1)
-    lam = np.linalg.eigvalsh(np.eye(blocks.shape[1]) + sign * s)
-    out = np.full(lam.shape[0], -np.inf)
-    ok = (lam > 0.0).all(axis=1)
-    out[ok] = np.log(lam[ok]).sum(axis=1)
-    return out
 
+    def reset(self, idx: np.ndarray, ridge: float) -> None:  # noqa: D102
+        self._members = [int(i) for i in idx]
+        self._ridge_rows = math.sqrt(ridge) * np.eye(self.n) if ridge > 0.0 else np.zeros((0, self.n))
+        self._refresh()
 
-def _trace_update(blocks: np.ndarray, minv: np.ndarray, w: np.ndarray, sign: int) -> np.ndarray:
-    """Change of ``trace(W M^-1)`` when each block is added (``sign=+1``) or removed (``-1``).
+    def _score(self, designs: np.ndarray) -> np.ndarray:
+        """The criterion of each design, a row of pool indices of the (K, k) array ``designs``."""
+        x = self.blocks[designs].reshape(designs.shape[0], -1, self.n)
+        ridge = np.broadcast_to(self._ridge_rows, (x.shape[0], *self._ridge_rows.shape))
+        x = np.concatenate([x, ridge], axis=1)
+        return self._criterion_of(np.einsum("kri,krj->kij", x, x))
 
-    Woodbury: ``-sign * trace((I + sign S)^-1 H)`` with ``S = B M^-1 B^T`` and
-    ``H = B M^-1 W M^-1 B^T``; ``+inf`` where a removal would make ``M`` singular.
-    """
-    g = blocks @ minv  # (P, b, n)
-    gw = g @ w
-    if blocks.shape[1] == 1:
-        s = np.einsum("pi,pi->p", g[:, 0], blocks[:, 0])
-        h = np.einsum("pi,pi->p", gw[:, 0], g[:, 0])
-        arg = 1.0 + sign * s
-        out = np.full(arg.shape, np.inf)
-        ok = arg > 0.0
-        out[ok] = -sign * h[ok] / arg[ok]
-        return out
-    s = g @ blocks.transpose(0, 2, 1)
-    h = gw @ g.transpose(0, 2, 1)
-    lam, q = np.linalg.eigh(np.eye(blocks.shape[1]) + sign * s)
-    out = np.full(lam.shape[0], np.inf)
-    ok = (lam > 0.0).all(axis=1)
-    qhq = np.einsum("pji,pjk,pki->pi", q[ok], h[ok], q[ok])
-    out[ok] = -sign * (qhq / lam[ok]).sum(axis=1)
-    return out
+    def _with_each(self, cand: np.ndarray) -> np.ndarray:
+        members = np.asarray(self._members, dtype=int)
+        return np.column_stack([np.broadcast_to(members, (cand.size, members.size)), cand])
 
+    def add_values(self, cand: np.ndarray) -> np.ndarray:  # noqa: D102
+        designs = self._with_each(cand)
+        return _in_chunks(designs, designs.shape[1] * self.blocks.shape[1] * self.n, self._score)
 
-def _stack_value(x: np.ndarray, kind: str, w: np.ndarray | None) -> np.ndarray:
-    """Criterion of each stacked matrix ``x[p]`` (rows, n) from its SVD (the naive baseline)."""
-    n = x.shape[-1]
-    worst = -np.inf if kind == "D" else np.inf
-    if x.shape[1] < n:
-        return np.full(x.shape[0], worst)
-    if kind == "D":
-        s = np.linalg.svd(x, compute_uv=False)
-        out = np.full(x.shape[0], worst)
-        ok = (s > 0.0).all(axis=1)
-        out[ok] = 2.0 * np.log(s[ok]).sum(axis=1)
-        return out
-    _, s, vt = np.linalg.svd(x, full_matrices=False)
-    out = np.full(x.shape[0], worst)
-    ok = (s > 0.0).all(axis=1)
-    vwv = np.einsum("pij,jk,pik->pi", vt[ok], w, vt[ok])
-    out[ok] = (vwv / s[ok] ** 2).sum(axis=1)
-    return out
+    def drop_values(self, members: np.ndarray) -> np.ndarray:  # noqa: D102
+        current = np.asarray(self._members, dtype=int)
+        designs = np.stack([current[current != r] for r in members])
+        return self._score(designs)
 
+    def _refresh(self) -> None:
+        self.value = float(self._score(np.asarray(self._members, dtype=int)[None])[0])
 
-class _FastScorer:
-    """Keeps ``M^-1`` up to date by Woodbury updates and scores the whole pool at once."""
+    def add(self, i: int) -> None:  # noqa: D102
+        self._members.append(int(i))
+        self._refresh()
 
-    def __init__(self, blocks: np.ndarray, kind: str, w: np.ndarray | None):
-        self.blocks, self.kind, self.w = blocks, kind, w
-        self.n = blocks.shape[2]
-
-    def reset(self, idx: np.ndarray, ridge: float) -> None:
-        a = self.blocks[idx].reshape(-1, self.n)
-        m = a.T @ a + ridge * np.eye(self.n)
-        self.minv = np.linalg.inv(m)
-        self.minv = 0.5 * (self.minv + self.minv.T)
-        if self.kind == "D":
-            self.value = float(np.linalg.slogdet(m)[1])
-        else:
-            self.value = float(np.sum(self.w * self.minv))
-
-    def _values(self, idx: np.ndarray, sign: int) -> np.ndarray:
-        if self.kind == "D":
-            return self.value + _logdet_update(self.blocks[idx], self.minv, sign)
-        return self.value + _trace_update(self.blocks[idx], self.minv, self.w, sign)
-
-    def add_values(self, cand: np.ndarray, members: np.ndarray) -> np.ndarray:
-        return self._values(cand, +1)
-
-    def drop_values(self, removable: np.ndarray, members: np.ndarray) -> np.ndarray:
-        return self._values(removable, -1)
-
-    def _update(self, i: int, sign: int) -> None:
-        bl = self.blocks[i]  # (b, n)
-        g = bl @ self.minv
-        a = np.eye(bl.shape[0]) + sign * (g @ bl.T)
-        if self.kind == "D":
-            self.value += np.linalg.slogdet(a)[1]
-        self.minv = self.minv - sign * g.T @ np.linalg.solve(a, g)
-        self.minv = 0.5 * (self.minv + self.minv.T)
-        if self.kind == "I":
-            self.value = float(np.sum(self.w * self.minv))
-
-    def add(self, i: int, members: np.ndarray) -> None:
-        self._update(i, +1)
-
-    def drop(self, i: int, members: np.ndarray) -> None:
-        self._update(i, -1)
-
-
-class _NaiveScorer:
-    """Rescores every candidate from the SVD of its whole stacked matrix (the baseline)."""
-
-    def __init__(self, blocks: np.ndarray, kind: str, w: np.ndarray | None):
-        self.blocks, self.kind, self.w = blocks, kind, w
-        self.n = blocks.shape[2]
-
-    def _stack(self, rows: np.ndarray) -> np.ndarray:
-        """(K, k, b, n) pose blocks -> (K, k*b [+ n], n) stacked matrices with the ridge rows."""
-        x = rows.reshape(rows.shape[0], -1, self.n)
-        if self.ridge > 0.0:
-            r = math.sqrt(self.ridge) * np.eye(self.n)
-            x = np.concatenate([x, np.broadcast_to(r, (x.shape[0], self.n, self.n))], axis=1)
-        return x
-
-    def reset(self, idx: np.ndarray, ridge: float) -> None:
-        self.ridge = ridge
-        self._refresh(idx)
-
-    def add_values(self, cand: np.ndarray, members: np.ndarray) -> np.ndarray:
-        base = np.broadcast_to(self.blocks[members], (cand.size, *self.blocks[members].shape))
-        rows = np.concatenate([base, self.blocks[cand][:, None]], axis=1)
-        return _stack_value(self._stack(rows), self.kind, self.w)
-
-    def drop_values(self, removable: np.ndarray, members: np.ndarray) -> np.ndarray:
-        keep = members[None, :] != removable[:, None]  # (R, k); each row drops one member
-        rest = np.stack([members[k] for k in keep])
-        return _stack_value(self._stack(self.blocks[rest]), self.kind, self.w)
-
-    def _refresh(self, members: np.ndarray) -> None:
-        x = self._stack(self.blocks[members][None])
-        self.value = float(_stack_value(x, self.kind, self.w)[0])
-
-    def add(self, i: int, members: np.ndarray) -> None:
-        self._refresh(members)
-
-    def drop(self, i: int, members: np.ndarray) -> None:
-        self._refresh(members)
+    def drop(self, i: int) -> None:  # noqa: D102
+        self._members.remove(int(i))
+        self._refresh()
 
 
 class _LoopScorer(_NaiveScorer):
-    """The naive baseline as a hand-written script does it: one SVD call per candidate."""
+    """The naive baseline as a hand-written script does it: one evaluation per candidate."""
+
+    def add_values(self, cand: np.ndarray) -> np.ndarray:  # noqa: D102
+        designs = self._with_each(cand)
+        return np.array([self._score(row[None])[0] for row in designs])
+
+
+class _FastScorer:
+    """One add-step of the D-optimal exchange scored from ``M^-1`` (``O(P n^2 b)``).
+
+    The interface (``(blocks, name, W)``, ``add_values(cand, members)``) of the scorer that
+    :func:`pmcal.bench.bench_design_step` times against a Python loop of SVDs: every
+    candidate's ``log det M`` after its addition, from ``B_c M^-1 B_c^T`` computed afresh. The
+    exchange itself scores ``O1``/``D`` with :class:`pmcal._criteria.FedorovScorer`, which reads
+    stored ``B_c M^-1 B_c^T`` and updates them after each add or drop instead.
+    """
+
+    def __init__(self, blocks: np.ndarray, name: str, w: np.ndarray | None):
+        self.criterion = get_criterion(name)
+        if not isinstance(self.criterion, DOptimal):
+            raise DataError(f"_FastScorer scores log det M only (criterion 'O1' or 'D'); got {name!r}")
+        self.blocks, self.n = blocks, blocks.shape[2]
+
+    def reset(self, idx: np.ndarray, ridge: float) -> None:
+        """Start from the design ``idx`` with ``ridge * I`` added to ``M``."""
+        a = self.blocks[idx].reshape(-1, self.n)
+        m = a.T @ a + ridge * np.eye(self.n)
+        self.minv = np.linalg.inv(m)
+        self.value = float(self.criterion.values(m[None])[0])
 
     def add_values(self, cand: np.ndarray, members: np.ndarray) -> np.ndarray:
-        base = self.blocks[members]
-        out = np.empty(cand.size)
-        for j, c in enumerate(cand):
-            rows = np.concatenate([base, self.blocks[c][None]], axis=0)[None]
-            out[j] = _stack_value(self._stack(rows), self.kind, self.w)[0]
-        return out
+        """``log det M`` after adding each candidate (``members``: the design, unused)."""
+        return self.value + _logdet_change(_quad_forms(self.blocks[cand], self.minv), +1)
 
 
 # --------------------------------------------------------------------------------------------
 # exchange driver
 # --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Problem:
+    """A validated design problem: pool, column scale, criterion, ``W`` and size."""
+
+    blocks: np.ndarray  # (P, b, n), original units
+    scale: np.ndarray  # (n,) RMS of each column over the pool
+    criterion: DesignCriterion
+    prediction: np.ndarray | None  # original units
+    n_poses: int
+
+    @property
+    def scaled(self) -> np.ndarray:
+        """The column-equilibrated pool ``blocks / scale``."""
+        return self.blocks / self.scale
+
+
+def _prepare(pool: Any, n_poses: Any, criterion: Any, prediction: Any) -> _Problem:
+    blocks = _as_pool(pool)
+    crit = get_criterion(criterion)
+    w = _check_prediction(prediction, crit, blocks.shape[2])
+    return _Problem(blocks, _column_scale(blocks), crit, w, _check_counts(blocks, n_poses))
 
 
 def _ridge_for(blocks: np.ndarray, idx: np.ndarray, mean_trace: float) -> float:
@@ -429,19 +383,19 @@ def _ridge_for(blocks: np.ndarray, idx: np.ndarray, mean_trace: float) -> float:
     return _RIDGE * scale
 
 
-def _better(a: float, b: float, kind: str) -> bool:
-    """True if criterion value ``a`` beats ``b`` by more than the relative tolerance."""
-    if kind == "D":
-        return a > b + _IMPROVE_TOL * max(1.0, abs(b))
-    return a < b - _IMPROVE_TOL * abs(b)
+def _better(a: float, b: float) -> bool:
+    """True if criterion value ``a`` beats ``b`` (larger is better) by the relative tolerance."""
+    if not math.isfinite(b):
+        return a > b
+    return a > b + _IMPROVE_TOL * max(1.0, abs(b))
 
 
 def _column_scale(blocks: np.ndarray) -> np.ndarray:
     """RMS of each parameter column over the pool (1 for zero columns).
 
-    Decisions are taken on the column-equilibrated pool ``blocks / d`` (with ``W / d d^T``):
-    ``log det M`` only shifts by a constant and ``trace(W M^-1)`` is unchanged, but parameters
-    in different units (metres, radians, gains) no longer make ``M`` numerically singular.
+    The scorers work on the column-equilibrated pool ``blocks / d``, so that parameters in
+    different units (metres, radians, gains) do not make ``M`` numerically singular; they report
+    the criterion of the original matrix (:meth:`DesignCriterion.equilibrated_values`).
     """
     d = np.sqrt(np.mean(blocks**2, axis=(0, 1)))
     d[d == 0.0] = 1.0
@@ -453,60 +407,60 @@ def _rank(a: np.ndarray) -> int:
     return int(np.sum(s > s.max(initial=0.0) * max(a.shape) * np.finfo(float).eps))
 
 
-def _evaluate(blocks, d, idx, kind, w_scaled):
-    """Unridged value, rank, observability indices and null directions of the design ``idx``.
+def _evaluate(problem: _Problem, idx: np.ndarray) -> tuple[float, int, dict[str, float], np.ndarray]:
+    """Unridged criterion value, rank, observability indices and null directions of ``idx``.
 
-    Rank and value come from the SVD of the equilibrated design ``blocks[idx] / d`` (accurate
-    whatever the units); the observability indices describe the original matrix.
+    Rank comes from the SVD of the equilibrated design (accurate whatever the units), the value
+    from the criterion of the original matrix; the observability indices describe the original
+    matrix.
     """
-    a = blocks[idx].reshape(-1, blocks.shape[2])
+    a = problem.blocks[idx].reshape(-1, problem.blocks.shape[2])
     n = a.shape[1]
-    _, s, vt = np.linalg.svd(a / d, full_matrices=False)
+    eq = a / problem.scale
+    _, s, vt = np.linalg.svd(eq, full_matrices=False)
     rank = int(np.sum(s > s.max() * max(a.shape) * np.finfo(float).eps))
-    if rank < n:
-        value = -np.inf if kind == "D" else np.inf
-    elif kind == "D":
-        value = float(2.0 * (np.log(s).sum() + np.log(d).sum()))
-    else:
-        value = float((np.einsum("ij,jk,ik->i", vt, w_scaled, vt) / s**2).sum())
+    value = -np.inf
+    if rank == n:
+        value = float(problem.criterion.equilibrated_values((eq.T @ eq)[None], problem.prediction, problem.scale)[0])
     obs = _indices_from_singular_values(np.linalg.svd(a, compute_uv=False), a.shape[0], n)
     return value, rank, obs, vt
 
 
-def _run_start(scorer, blocks, idx, fixed_mask, kind, max_iter, mean_trace):
-    """One add/drop exchange from the start ``idx``; returns (idx, exchanges, converged, hist)."""
-    p = blocks.shape[0]
+def _run_start(
+    scorer: DesignScorer, scaled: np.ndarray, idx: np.ndarray, fixed_mask: np.ndarray, max_iter: int, mean_trace: float
+) -> tuple[np.ndarray, int, bool, list[float]]:
+    """One add/drop exchange from the start ``idx``; returns (idx, exchanges, converged, history)."""
     idx = np.array(idx, dtype=int)
-    ridge = _ridge_for(blocks, idx, mean_trace)
+    in_design = np.zeros(scaled.shape[0], dtype=bool)
+    in_design[idx] = True
+    ridge = _ridge_for(scaled, idx, mean_trace)
     scorer.reset(idx, ridge)
     history: list[float] = []
     exchanges, since_refactor, converged = 0, 0, False
     for _ in range(max_iter):
-        in_design = np.zeros(p, dtype=bool)
-        in_design[idx] = True
         cand = np.flatnonzero(~in_design)
         if cand.size == 0 or fixed_mask[idx].all():
             converged = True
             break
         old = scorer.value
-        vals = scorer.add_values(cand, idx)
-        c = int(cand[np.argmax(vals) if kind == "D" else np.argmin(vals)])
+        c = int(cand[np.argmax(scorer.add_values(cand))])
+        scorer.add(c)
         members = np.append(idx, c)
-        scorer.add(c, members)
         removable = members[~fixed_mask[members]]
-        dv = scorer.drop_values(removable, members)
-        pos = int(np.argmax(dv) if kind == "D" else np.argmin(dv))
+        dv = scorer.drop_values(removable)
+        pos = int(np.argmax(dv))
         j = int(removable[pos])
-        if j == c or not _better(float(dv[pos]), old, kind):
-            scorer.drop(c, idx)
+        if j == c or not _better(float(dv[pos]), old):
+            scorer.drop(c)
             converged = True
             break
+        scorer.drop(j)
         idx = members[members != j]
-        scorer.drop(j, idx)
+        in_design[c], in_design[j] = True, False
         exchanges += 1
         since_refactor += 1
         if ridge > 0.0:
-            ridge = _ridge_for(blocks, idx, mean_trace)
+            ridge = _ridge_for(scaled, idx, mean_trace)
             if ridge == 0.0:
                 scorer.reset(idx, 0.0)
                 since_refactor = 0
@@ -517,7 +471,7 @@ def _run_start(scorer, blocks, idx, fixed_mask, kind, max_iter, mean_trace):
     return idx, exchanges, converged, history
 
 
-def _singular_error(blocks: np.ndarray, rank: int, vt: np.ndarray, what: str):
+def _singular_error(blocks: np.ndarray, rank: int, vt: np.ndarray, what: str) -> IdentifiabilityError:
     p, _, n = blocks.shape
     pool_rank = _rank(blocks.reshape(-1, n))
     null = vt[-1] if vt.shape[0] == n else np.linalg.svd(blocks.reshape(-1, n))[2][-1]
@@ -530,51 +484,61 @@ def _singular_error(blocks: np.ndarray, rank: int, vt: np.ndarray, what: str):
     )
 
 
-def _exchange(pool, n_poses, criterion, n_starts, seed, prediction, max_iter, fixed, scorer_cls):
-    blocks = _as_pool(pool)
-    p, _, n = blocks.shape
-    kind = _canonical(criterion)
-    w = _check_prediction(prediction, kind, n)
-    n_poses = _check_counts(blocks, n_poses)
+def _exchange(
+    pool: Any,
+    n_poses: Any,
+    criterion: Any,
+    n_starts: Any,
+    seed: Any,
+    prediction: Any,
+    max_iter: Any,
+    fixed: Any,
+    make_scorer: _ScorerFactory,
+) -> DesignResult:
+    problem = _prepare(pool, n_poses, criterion, prediction)
     n_starts = _check_positive_int(n_starts, "n_starts", 1)
     max_iter = _check_positive_int(max_iter, "max_iter", 0)
-    fixed = _check_fixed(fixed, p, n_poses)
+    p, _, n = problem.blocks.shape
+    fixed = _check_fixed(fixed, p, problem.n_poses)
     fixed_mask = np.zeros(p, dtype=bool)
     fixed_mask[fixed] = True
     free = np.flatnonzero(~fixed_mask)
-    d = _column_scale(blocks)
-    scaled = blocks / d
-    w_scaled = None if w is None else w / np.outer(d, d)
-    mean_trace = float(np.sum(scaled**2) / p) * n_poses
+    scaled = problem.scaled
+    mean_trace = float(np.sum(scaled**2) / p) * problem.n_poses
     rng = np.random.default_rng(seed)
-    scorer = scorer_cls(scaled, kind, w_scaled)
+    scorer = make_scorer(problem.criterion, scaled, problem.scale, problem.prediction)
     best = None
     for _ in range(n_starts):
-        start = np.concatenate([fixed, rng.choice(free, size=n_poses - fixed.size, replace=False)])
-        idx, exchanges, converged, history = _run_start(
-            scorer, scaled, start, fixed_mask, kind, max_iter, mean_trace
-        )
+        start = np.concatenate([fixed, rng.choice(free, size=problem.n_poses - fixed.size, replace=False)])
+        idx, exchanges, converged, history = _run_start(scorer, scaled, start, fixed_mask, max_iter, mean_trace)
         idx = np.sort(idx)
-        value, rank, obs, vt = _evaluate(blocks, d, idx, kind, w_scaled)
-        if best is None or (value > best[1] if kind == "D" else value < best[1]):
+        value, rank, obs, vt = _evaluate(problem, idx)
+        if best is None or value > best[1]:
             best = (idx, value, rank, obs, vt, exchanges, converged, history)
     idx, value, rank, obs, vt, exchanges, converged, history = best
     if rank < n:
-        raise _singular_error(scaled, rank, vt, f"design of {n_poses} poses ({n_starts} starts)")
-    if kind == "D":  # back from the equilibrated pool: log det M = log det M' + 2 sum log d
-        history = [h + 2.0 * float(np.log(d).sum()) for h in history]
-    return _result(idx, criterion, value, obs, exchanges, n_starts, converged, history)
+        raise _singular_error(scaled, rank, vt, f"design of {problem.n_poses} poses ({n_starts} starts)")
+    return _result(idx, problem.criterion, value, obs, exchanges, n_starts, converged, history)
 
 
-def _result(idx, criterion, value, obs, exchanges, starts, converged, history) -> DesignResult:
+def _result(
+    idx: np.ndarray,
+    criterion: DesignCriterion,
+    value: float,
+    obs: dict[str, float],
+    exchanges: int,
+    starts: int,
+    converged: bool,
+    history: list[float],
+) -> DesignResult:
     idx = np.array(idx, dtype=int)
-    hist = np.array(history, dtype=float)
+    hist = np.array([criterion.result_value(h) for h in history], dtype=float)
     idx.flags.writeable = False
     hist.flags.writeable = False
     return DesignResult(
         indices=idx,
-        criterion=str(criterion).upper(),
-        value=float(value),
+        criterion=criterion.name,
+        value=float(criterion.result_value(value)),
         observability=obs,
         exchanges=int(exchanges),
         starts=int(starts),
@@ -595,14 +559,16 @@ _COMMON_DOC = """
         (``(P, n)`` means ``b = 1``).
     n_poses : int
         Number of distinct poses to choose, ``ceil(n / b) <= n_poses <= P``.
-    criterion : {"O1", "D", "I"}
-        ``"O1"``/``"D"``: maximise ``log det M``; ``"I"``: minimise ``trace(W M^-1)``.
+    criterion : str or DesignCriterion
+        A name in :data:`CRITERIA` (case-insensitive): ``"O1"``/``"D"`` maximise
+        ``log det M``, ``"I"`` minimises ``trace(W M^-1)``, ``"O2"`` .. ``"O5"`` maximise the
+        observability index of that name; or a :class:`DesignCriterion` instance.
     n_starts : int
         Number of random starts; the best final design wins (ties: the lowest start).
     seed : int
         Seed of ``numpy.random.default_rng`` drawing the starts.
     prediction : array_like, shape (n, n), optional
-        ``W`` for criterion ``"I"`` (symmetric PSD); ignored otherwise.
+        ``W`` for a criterion that needs it (``"I"``; symmetric PSD); ignored otherwise.
     max_iter : int
         Maximum number of add/drop iterations per start.
     fixed : sequence of int, optional
@@ -615,44 +581,56 @@ _COMMON_DOC = """
     Raises
     ------
     DataError
-        On a bad pool (shape, NaN), ``n_poses``, criterion, ``prediction`` or ``fixed``.
+        On a bad pool (shape, NaN), ``n_poses``, criterion (unknown name: the message lists the
+        registered ones), ``prediction`` or ``fixed``.
     IdentifiabilityError
         If the best design found is rank deficient (the pool cannot observe every parameter).
 """
+
+
+def _fast_scorer(
+    criterion: DesignCriterion, blocks: np.ndarray, scale: np.ndarray, prediction: np.ndarray | None
+) -> DesignScorer:
+    return criterion.scorer(blocks, scale, prediction)
 
 
 def exchange_design(
     pool: Any,
     n_poses: int,
     *,
-    criterion: str = "O1",
+    criterion: str | DesignCriterion = "O1",
     n_starts: int = 4,
     seed: int = 0,
     prediction: Any = None,
     max_iter: int = 1000,
     fixed: Any = None,
 ) -> DesignResult:
-    """Choose calibration poses by a Fedorov add/drop exchange with Woodbury updates.
+    """Choose calibration poses by a Fedorov add/drop exchange with incremental scores.
 
     From each random start (``n_poses`` distinct pool rows, ``fixed`` ones included), repeat:
     add the candidate that most improves the criterion, then drop the design pose whose removal
     costs least; stop when that is the pose just added (no exchange improves) or after
-    ``max_iter`` iterations. Every candidate is scored at once from ``M^-1`` (rank-one /
-    rank-``b`` Sherman-Morrison-Woodbury formulas), which is kept current by the same updates
-    and refactorized from scratch every 50 exchanges. A singular start is regularised by a tiny
-    ridge (``1e-10 trace(M) / n``) until the design becomes regular; the final design is judged
-    without it. The decisions are taken on the column-equilibrated pool (each parameter column
-    divided by its RMS over the pool), which leaves both criteria's rankings unchanged but keeps
-    ``M`` well conditioned when parameters have very different units.
+    ``max_iter`` iterations. Every candidate is scored at once by the criterion's scorer
+    (:meth:`DesignCriterion.scorer`): for ``"O1"``/``"D"`` Fedorov's bookkeeping, which keeps
+    ``d_c = B_c M^-1 B_c^T`` for every candidate and updates them by the rank-``b`` change of
+    ``M^-1`` after each add and drop (``O(P n b^2)`` per exchange); for ``"I"`` Woodbury
+    formulas in ``M^-1`` (``O(P n^2 b)``); for the others a batched evaluation of every
+    ``M +- B_c^T B_c``. The scorer is refactorized from scratch every 50 exchanges. A singular
+    start is regularised by a tiny ridge (``1e-10 trace(M) / n``) until the design becomes
+    regular; the final design is judged without it. The scorers work on the column-equilibrated
+    pool (each parameter column divided by its RMS over the pool), which keeps ``M`` well
+    conditioned when parameters have very different units, but evaluate the criterion of the
+    original matrix: a criterion that is not invariant to column scaling (``"O2"`` ..
+    ``"O5"``) is optimised in the pool's own units.
     """
-    return _exchange(pool, n_poses, criterion, n_starts, seed, prediction, max_iter, fixed, _FastScorer)
+    return _exchange(pool, n_poses, criterion, n_starts, seed, prediction, max_iter, fixed, _fast_scorer)
 
 
 def naive_exchange_design(
     pool: Any,
     n_poses: int,
     *,
-    criterion: str = "O1",
+    criterion: str | DesignCriterion = "O1",
     n_starts: int = 4,
     seed: int = 0,
     prediction: Any = None,
@@ -662,12 +640,12 @@ def naive_exchange_design(
 ) -> DesignResult:
     """The exchange of :func:`exchange_design`, rescoring every candidate from scratch.
 
-    Same starts (same random draws) and same add/drop rule, but each candidate's value is
-    recomputed from the singular values of its whole stacked matrix (``log det M`` from the
-    singular values, ``trace(W M^-1)`` from the SVD's ``V`` and ``s``). A baseline for
-    benchmarks and tests: with the same seed it reaches the same design. ``batched=True`` (the
-    default) computes the candidates' SVDs in one batched numpy call; ``batched=False`` calls
-    the SVD once per candidate in a Python loop, as a hand-written script would.
+    Same starts (same random draws) and same add/drop rule, but each candidate's information
+    matrix is recomputed from all the rows of its design and evaluated by the criterion
+    (:meth:`DesignCriterion.equilibrated_values`), with no incremental bookkeeping. A baseline
+    for tests: with the same seed it reaches the same design. ``batched=True`` (the default)
+    evaluates the candidates in batched numpy calls; ``batched=False`` evaluates one candidate
+    at a time in a Python loop, as a hand-written script would.
     """
     scorer = _NaiveScorer if batched else _LoopScorer
     return _exchange(pool, n_poses, criterion, n_starts, seed, prediction, max_iter, fixed, scorer)
@@ -678,7 +656,7 @@ naive_exchange_design.__doc__ += _COMMON_DOC
 
 
 def exhaustive_design(
-    pool: Any, n_poses: int, *, criterion: str = "O1", prediction: Any = None
+    pool: Any, n_poses: int, *, criterion: str | DesignCriterion = "O1", prediction: Any = None
 ) -> DesignResult:
     """The optimal design by enumerating every combination of ``n_poses`` pool rows.
 
@@ -688,10 +666,10 @@ def exhaustive_design(
         Candidate poses, as in :func:`exchange_design`.
     n_poses : int
         Number of poses to choose.
-    criterion : {"O1", "D", "I"}
+    criterion : str or DesignCriterion
         As in :func:`exchange_design`.
     prediction : array_like, shape (n, n), optional
-        ``W`` for criterion ``"I"``.
+        ``W`` for a criterion that needs it (``"I"``).
 
     Returns
     -------
@@ -706,37 +684,25 @@ def exhaustive_design(
     IdentifiabilityError
         If even the best combination is rank deficient.
     """
-    blocks = _as_pool(pool)
-    p, _, n = blocks.shape
-    kind = _canonical(criterion)
-    w = _check_prediction(prediction, kind, n)
-    n_poses = _check_counts(blocks, n_poses)
-    total = math.comb(p, n_poses)
+    problem = _prepare(pool, n_poses, criterion, prediction)
+    p, _, n = problem.blocks.shape
+    total = math.comb(p, problem.n_poses)
     if total > _EXHAUSTIVE_MAX:
         raise DataError(
-            f"{p} choose {n_poses} = {total} combinations exceed the exhaustive limit of "
+            f"{p} choose {problem.n_poses} = {total} combinations exceed the exhaustive limit of "
             f"{_EXHAUSTIVE_MAX}; use exchange_design"
         )
-    d = _column_scale(blocks)
-    scaled = blocks / d
-    w_scaled = None if w is None else w / np.outer(d, d)
+    scaled = problem.scaled
     gram = np.einsum("pbi,pbj->pij", scaled, scaled)
-    combos = itertools.combinations(range(p), n_poses)
-    best_val, best_idx = (-np.inf if kind == "D" else np.inf), None
+    combos = itertools.combinations(range(p), problem.n_poses)
+    best_val, best_idx = -np.inf, None
     while chunk := list(itertools.islice(combos, _CHUNK)):
         c = np.array(chunk, dtype=int)
-        lam, q = np.linalg.eigh(gram[c].sum(axis=1))
-        ok = lam[:, 0] > 0.0
-        vals = np.full(c.shape[0], -np.inf if kind == "D" else np.inf)
-        if kind == "D":
-            vals[ok] = np.log(lam[ok]).sum(axis=1)
-        else:
-            qwq = np.einsum("pji,jk,pki->pi", q[ok], w_scaled, q[ok])
-            vals[ok] = (qwq / lam[ok]).sum(axis=1)
-        k = int(np.argmax(vals) if kind == "D" else np.argmin(vals))
-        if best_idx is None or (vals[k] > best_val if kind == "D" else vals[k] < best_val):
+        vals = problem.criterion.equilibrated_values(gram[c].sum(axis=1), problem.prediction, problem.scale)
+        k = int(np.argmax(vals))
+        if best_idx is None or vals[k] > best_val:
             best_val, best_idx = vals[k], c[k]
-    value, rank, obs, vt = _evaluate(blocks, d, best_idx, kind, w_scaled)
+    value, rank, obs, vt = _evaluate(problem, best_idx)
     if rank < n:
-        raise _singular_error(scaled, rank, vt, f"combination of {n_poses} poses")
-    return _result(best_idx, criterion, value, obs, 0, 0, True, [])
+        raise _singular_error(scaled, rank, vt, f"combination of {problem.n_poses} poses")
+    return _result(best_idx, problem.criterion, value, obs, 0, 0, True, [])

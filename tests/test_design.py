@@ -8,10 +8,9 @@ import numpy as np
 import pytest
 
 from pmcal._bench_design import _structured_pool, bench_design
+from pmcal._criteria import _logdet_change, _quad_forms, _trace_update
 from pmcal.design import (
     DesignResult,
-    _logdet_update,
-    _trace_update,
     exchange_design,
     exhaustive_design,
     naive_exchange_design,
@@ -23,6 +22,11 @@ from pmcal.exceptions import DataError, IdentifiabilityError
 def _psd(n: int, seed: int) -> np.ndarray:
     a = np.random.default_rng(seed).normal(size=(n, n))
     return a @ a.T + 0.1 * np.eye(n)
+
+
+def _logdet_update(blocks: np.ndarray, minv: np.ndarray, sign: int) -> np.ndarray:
+    """log det(I + sign B M^-1 B^T) per block: matrix determinant lemma on the quadratic forms."""
+    return _logdet_change(_quad_forms(blocks, minv), sign)
 
 
 def _gram(pool: np.ndarray, idx) -> np.ndarray:
@@ -385,9 +389,14 @@ def test_zero_column_is_unidentifiable(small_pool, design):
 
 def test_bench_design_quick():
     entries = bench_design(quick=True)
-    assert [e["baseline"] for e in entries] == [
-        "naive exchange, batched SVD of every candidate", "naive exchange, SVD per candidate in a Python loop"]
+    assert [e["name"] for e in entries] == [
+        "pose design: exchange with rank-one updates",
+        "pose design: exchange with rank-one updates (whole design)",
+        "pose design: exchange on 1e+05 candidates",
+    ]
+    assert {e["baseline"] for e in entries} == {"same exchange, batched np.linalg.slogdet of every M + B_c^T B_c"}
     for out in entries:
         assert set(out) == {"name", "baseline", "ratio", "detail"}
         assert np.isfinite(out["ratio"]) and out["ratio"] > 0
-        assert "designs equal: True" in out["detail"]
+        assert "designs equal" in out["detail"] and out["detail"].endswith(": True")
+    assert "(2 row(s) per pose), 36 poses" in entries[1]["detail"]
