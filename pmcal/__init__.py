@@ -6,7 +6,19 @@ All quantities are SI (metres, radians).
 
 from __future__ import annotations
 
-from ._design import DesignResult, exchange_design, exhaustive_design, naive_exchange_design, observability_indices
+from ._design import (
+    CRITERIA,
+    DesignCriterion,
+    DesignResult,
+    DesignScorer,
+    SpectralCriterion,
+    exchange_design,
+    exhaustive_design,
+    get_criterion,
+    naive_exchange_design,
+    observability_indices,
+    register_criterion,
+)
 from ._estimators import ESTIMATORS, Estimator, EstimatorFit, GaussNewton, LevenbergMarquardt, get_estimator, register_estimator
 from ._evaluation import accuracy, error_sensitivity, positioning_errors, predicted_errors, prediction_matrix
 from ._identify import (
@@ -103,6 +115,12 @@ __all__ = [
     "naive_exchange_design",
     "exhaustive_design",
     "DesignResult",
+    "DesignCriterion",
+    "SpectralCriterion",
+    "DesignScorer",
+    "CRITERIA",
+    "get_criterion",
+    "register_criterion",
     # identification
     "identify",
     "identify_batch",

@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ._design import DesignResult, _canonical, exchange_design, observability_indices
+from ._design import DesignResult, exchange_design, get_criterion, observability_indices
 from ._estimators import Estimator, get_estimator
 from ._evaluation import accuracy, prediction_matrix
 from ._identify import IdentificationResult, identifiability, identify, identify_batch
@@ -41,14 +41,10 @@ from .exceptions import DataError, IdentifiabilityError, UnreachablePoseError
 if TYPE_CHECKING:  # pragma: no cover
     import networkx as nx
 
-__all__ = ["CalibrationProtocol", "CalibrationResult", "LegOutcome", "Plan", "SerialExecutor", "COMPARED", "CRITERIA"]
+__all__ = ["CalibrationProtocol", "CalibrationResult", "LegOutcome", "Plan", "SerialExecutor", "COMPARED"]
 
 #: The strategies ``--strategy both`` compares (the table :data:`pmcal.STRATEGIES` holds every one).
 COMPARED = ("divide-and-conquer", "traditional")
-#: The built-in design criteria.
-CRITERIA = ("O1", "I")
-
-
 class SerialExecutor:
     """The default executor: runs each task when it is submitted (concurrent.futures API)."""
 
@@ -326,7 +322,7 @@ class CalibrationProtocol:
                  n_starts: int = 4, n_grid: int = 2000, noise: NoiseModel | None = None, seed: int = 0,
                  executor=None):
         self.strategy = get_strategy(strategy, pooled=pooled)
-        _canonical(criterion)
+        get_criterion(criterion)
         n_free = int(model.free.sum())
         if int(poses_per_leg) < n_free:
             raise DataError(
@@ -400,7 +396,7 @@ class CalibrationProtocol:
 
     def _prediction(self, legs: tuple[int, ...]) -> np.ndarray | None:
         """The I criterion's workspace-averaged error sensitivity over the legs' free parameters."""
-        if _canonical(self.criterion) != "I":
+        if not get_criterion(self.criterion).needs_prediction:
             return None
         m = self.model
         grid = self.workspace.grid(min(self.n_grid, 500))

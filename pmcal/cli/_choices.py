@@ -52,11 +52,10 @@ def add_method(p: argparse.ArgumentParser) -> None:
 
 def add_criterion(p: argparse.ArgumentParser) -> None:
     """``--criterion NAME``: the pose-design criterion."""
-    from .._design import _canonical
+    from .._criteria import CRITERIA, get_criterion
 
-    def lookup(name: str) -> None:
-        _canonical(name)
-
-    p.add_argument("--criterion", type=_checked(lookup), default="O1", metavar="NAME",
-                   help="pose-design criterion: O1 observability index (D-optimal), I (mean predicted "
-                        "positioning error over the workspace), or another registered criterion (default: O1)")
+    names = ", ".join(CRITERIA)
+    p.add_argument("--criterion", type=_checked(get_criterion), default="O1", metavar="NAME",
+                   help=f"pose-design criterion: {names} (O1: the paper's observability index, D-optimal; I: the mean "
+                        "predicted positioning error over the workspace; O2..O5: the other observability indices), or "
+                        "one a plugin provides (default: O1)")
