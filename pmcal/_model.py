@@ -19,7 +19,7 @@ from ._symbolic import CompiledLeg, compile_leg, stack_columns
 from ._types import MechanismSpec
 from .exceptions import ConvergenceError, DataError, PluginError, PmcalError, UnreachablePoseError
 
-__all__ = ["KinematicModel", "LegDerivatives", "build_model"]
+__all__ = ["KinematicModel", "LegDerivatives", "model_for_spec"]
 
 
 @dataclass(frozen=True)

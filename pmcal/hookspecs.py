@@ -3,9 +3,15 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
-from ._types import MechanismSpec
 from .plugin import hookspec
+
+if TYPE_CHECKING:  # pragma: no cover - the records are imported only to annotate the hooks
+    from ._design import DesignCriterion
+    from ._estimators import Estimator
+    from ._strategies import Strategy
+    from ._types import MechanismSpec
 
 
 @hookspec

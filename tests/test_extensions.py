@@ -49,9 +49,26 @@ class EveryOther(pmcal.DivideAndConquer):
         return [pmcal.Subproblem(s.name, s.legs, s.rows[::2]) for s in super().subproblems(model, measurements)]
 
 
+class AOptimal(pmcal.DesignCriterion):
+    """A-optimal design: the smallest mean parameter variance, -trace(M^-1) (nothing but value)."""
+
+    name = "acme-A"
+
+    def value(self, M, W=None):
+        try:
+            return -float(np.trace(np.linalg.inv(M)))
+        except np.linalg.LinAlgError:
+            return -np.inf
+
+
 @pmcal.hookimpl
 def pmcal_estimators():
     return [ScipyTRF]
+
+
+@pmcal.hookimpl
+def pmcal_criteria():
+    return [AOptimal()]
 
 
 @pmcal.hookimpl
@@ -89,9 +106,12 @@ def third_party(tmp_path, monkeypatch):
     monkeypatch.delenv("PMCAL_BLOCK_PLUGINS", raising=False)
     get_registry.cache_clear()
     monkeypatch.setattr(extensions, "_loaded", False)
+    install.root = tmp_path
     yield install
     for name in ("acme-trf",):
         pmcal.ESTIMATORS.unregister(name)
+    if "acme-A" in pmcal.CRITERIA:
+        pmcal.CRITERIA.unregister("acme-A")
     pmcal.STRATEGIES.unregister("acme-every-other")
     get_registry.cache_clear()
     extensions._loaded = False
@@ -110,6 +130,25 @@ def test_a_plugin_estimator_and_strategy_are_used_end_to_end(third_party, model5
     half = pmcal.CalibrationProtocol(model5r, seed=3, strategy="acme-every-other").run(source)
     assert all(lo.identification.n_poses == 9 for lo in half.legs)
     assert half.strategy == "acme-every-other"
+
+
+def test_a_plugin_criterion_designs_poses_end_to_end(third_party, model5r):
+    third_party("acme-calib", "acme_calib", ESTIMATOR_PLUGIN, "acme-calib")
+    a_opt = pmcal.CalibrationProtocol(model5r, seed=5, criterion="acme-A", n_candidates=400)
+    d_opt = pmcal.CalibrationProtocol(model5r, seed=5, criterion="O1", n_candidates=400)
+    pool = a_opt.candidates()
+
+    def mean_variance(poses):  # the A criterion computed here, independently of the plugin
+        C = model5r.identification_jacobian(0, poses, model5r.nominal.array[0])
+        return np.trace(np.linalg.inv(C.T @ C))
+
+    pa, ra = a_opt.design_leg(pool, 0)
+    pd, _ = d_opt.design_leg(pool, 0)
+    assert ra.criterion == "acme-A"
+    assert mean_variance(pa) < mean_variance(pd)  # it optimised what it says
+    result = a_opt.run(pmcal.VirtualMechanism(model5r))
+    assert result.options["criterion"] == "acme-A" and result.success
+    assert main(["design", "planar-5r", "--criterion", "acme-A", "-o", str(third_party.root / "plan.csv")]) == 0
 
 
 def test_the_monte_carlo_runs_a_non_batched_estimator_trial_by_trial(third_party, model5r):
