@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
-import networkx as nx
-from networkx.algorithms.isomorphism import categorical_edge_match
+from typing import TYPE_CHECKING
 
 from ._types import MechanismSpec
 from .exceptions import SpecError
+
+if TYPE_CHECKING:  # pragma: no cover
+    import networkx as nx
 
 __all__ = ["mechanism_graph", "mobility", "check_symmetric"]
 
@@ -16,6 +18,8 @@ def mechanism_graph(spec: MechanismSpec) -> nx.MultiGraph:
 
     Each edge carries ``joint`` (name), ``kind`` (R, P, U, S), ``actuated`` and ``leg``.
     """
+    import networkx as nx  # imported where it is used: it is slow to import
+
     g = nx.MultiGraph(name=spec.name)
     g.add_node("base", kind="base")
     g.add_node("platform", kind="platform")
@@ -50,6 +54,9 @@ def check_symmetric(spec: MechanismSpec) -> None:
     actuated = sum(j.actuated for j in chain)
     if actuated != 1:
         raise SpecError(f"{spec.name}: a leg must have exactly one actuated joint, its chain has {actuated}")
+    import networkx as nx
+    from networkx.algorithms.isomorphism import categorical_edge_match
+
     g = mechanism_graph(spec)
     legs = spec.leg_names
     ref = _leg_subgraph(g, legs[0])
@@ -63,10 +70,13 @@ def mobility(spec: MechanismSpec) -> int:
     """Grübler-Kutzbach mobility, less the plugin's declared idle freedoms.
 
     ``M = lambda (n_links - 1 - n_joints) + sum(joint freedoms) - idle``, with ``lambda`` 3 in
-    the plane and 6 in space.
+    the plane and 6 in space. The links of :func:`mechanism_graph` are the base, the platform
+    and ``len(chain) - 1`` links per leg; its joints, ``len(chain)`` per leg.
     """
-    g = mechanism_graph(spec)
+    chain = spec.leg.chain
+    legs = len(spec.legs)
     lam = 6 if spec.spatial else 3
-    joints = list(g.edges(data=True))
-    freedoms = sum(spec.leg.chain[0].FREEDOMS[d["kind"]] for _, _, d in joints)
-    return lam * (g.number_of_nodes() - 1 - len(joints)) + freedoms - spec.idle_freedoms
+    links = 2 + legs * (len(chain) - 1)
+    joints = legs * len(chain)
+    freedoms = legs * sum(j.freedoms for j in chain)
+    return lam * (links - 1 - joints) + freedoms - spec.idle_freedoms

@@ -31,7 +31,7 @@ def test_every_old_module_still_imports(old):
 def test_a_private_helper_is_named_as_private():
     module = importlib.import_module("pmcal.io")
     with pytest.warns(DeprecationWarning, match="private"):
-        module.measurement_columns  # noqa: B018
+        module.PARAMETER_FORMAT  # noqa: B018
 
 
 def test_the_old_workspace_callback_signature_still_works_with_a_warning(model5r):

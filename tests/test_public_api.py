@@ -6,22 +6,26 @@ import pmcal
 import pmcal.hookspecs
 
 PUBLIC = sorted([
-    'BoxWorkspace', 'COMMON', 'identify_batch', 'predicted_covariance', 'validate_measurements', 'predicted_error_map',
-    'CalibrationProtocol', 'CalibrationReport', 'CalibrationResult', 'ConvergenceError', 'Coordinate',
-    'DataError', 'DesignResult', 'DiscWorkspace', 'DuplicateMechanismError', 'IKBranch',
-    'IdentifiabilityError', 'IdentifiabilityReport', 'IdentificationResult', 'Joint', 'KinematicModel',
-    'KinematicsError', 'LegData', 'LegDerivatives', 'LegIdentifier', 'LegOutcome', 'LegTemplate',
-    'MeasurementFileError', 'MeasurementSource', 'Measurements', 'MechanismSpec', 'MonteCarloResult',
-    'NoiseModel', 'NotFittedError', 'Parameter', 'ParameterFileError', 'ParameterSet', 'PluginError',
-    'PluginFailure', 'PluginInfo', 'PluginLoadError', 'PluginWarning', 'PmcalError', 'PmcalWarning',
-    'Registry', 'SerialExecutor', 'SpecError', 'StrategyStatistics', 'UnknownMechanismError',
-    'UnreachablePoseError', 'VirtualMechanism', 'Workspace', 'WorkspaceError', '__version__', 'accuracy',
-    'build_model', 'design_plan', 'disturbed_parameters', 'error_sensitivity', 'evaluate_parameters',
-    'exchange_design', 'exhaustive_design', 'get_mechanism', 'get_registry', 'hookimpl', 'hookspec',
-    'identifiability', 'identify', 'identify_measurements', 'inscribed_radius', 'list_mechanisms',
-    'maximal_inscribed_disc', 'mechanism_graph', 'mobility', 'monte_carlo', 'naive_exchange_design',
-    'observability_indices', 'positioning_errors', 'predicted_errors', 'prediction_matrix',
-    'read_measurements', 'read_parameters', 'write_measurements', 'write_parameters', 'write_plan',
+    'BoxWorkspace', 'COMMON', 'CRITERIA', 'CalibrationProtocol', 'CalibrationResult', 'ConvergenceError',
+    'Coordinate', 'DataError', 'DesignCriterion', 'DesignResult', 'DesignScorer', 'DesignTask', 'DiscWorkspace',
+    'DivideAndConquer', 'DuplicateMechanismError', 'ESTIMATORS', 'Estimator', 'EstimatorFit', 'GaussNewton',
+    'IKBranch', 'IdentifiabilityError', 'IdentifiabilityReport', 'IdentificationResult', 'Joint',
+    'KinematicModel', 'KinematicsError', 'LegData', 'LegDerivatives', 'LegIdentifier', 'LegOutcome',
+    'LegTemplate', 'LevenbergMarquardt', 'MeasurementFileError', 'MeasurementSource', 'Measurements',
+    'MechanismSpec', 'MonteCarloResult', 'NoiseModel', 'NotFittedError', 'Parameter', 'ParameterFileError',
+    'ParameterSet', 'Plan', 'PluginError', 'PluginFailure', 'PluginInfo', 'PluginLoadError', 'PluginWarning',
+    'PmcalError', 'PmcalWarning', 'PooledDivideAndConquer', 'Registry', 'STRATEGIES', 'SerialExecutor',
+    'SpecError', 'SpecWarning', 'SpectralCriterion', 'Strategy', 'StrategyStatistics', 'Subproblem',
+    'Traditional', 'UnknownMechanismError', 'UnreachablePoseError', 'VirtualMechanism', 'Workspace',
+    'WorkspaceContext', 'WorkspaceError', '__version__', 'accuracy', 'build_model', 'design_plan',
+    'disturbed_parameters', 'error_sensitivity', 'evaluate_parameters', 'exchange_design', 'exhaustive_design',
+    'get_criterion', 'get_estimator', 'get_mechanism', 'get_registry', 'get_strategy', 'hookimpl', 'hookspec',
+    'identifiability', 'identify', 'identify_batch', 'identify_measurements', 'inscribed_radius',
+    'list_mechanisms', 'maximal_inscribed_disc', 'measurement_columns', 'mechanism_graph', 'mobility',
+    'monte_carlo', 'naive_exchange_design', 'observability_indices', 'positioning_errors', 'predicted_covariance',
+    'predicted_error_map', 'predicted_errors', 'prediction_matrix', 'read_measurements', 'read_parameters',
+    'register_criterion', 'register_estimator', 'register_strategy', 'run_simulation', 'validate_measurements',
+    'write_measurements', 'write_parameters', 'write_plan'
 ])
 
 
@@ -32,13 +36,14 @@ def test_public_surface_is_pinned():
 
 
 def test_every_public_callable_is_documented():
-    missing = [n for n in PUBLIC if n not in ("__version__", "COMMON") and not (getattr(pmcal, n).__doc__ or "").strip()]
+    constants = ("__version__", "COMMON", "CRITERIA", "ESTIMATORS", "STRATEGIES")
+    missing = [n for n in PUBLIC if n not in constants and not (getattr(pmcal, n).__doc__ or "").strip()]
     assert missing == []
 
 
 def test_every_hook_is_documented():
     hooks = [n for n in dir(pmcal.hookspecs) if n.startswith("pmcal_")]
-    assert hooks == ["pmcal_mechanisms"]
+    assert hooks == ["pmcal_criteria", "pmcal_estimators", "pmcal_mechanisms", "pmcal_strategies"]
     for n in hooks:
         doc = getattr(pmcal.hookspecs, n).__doc__
         assert doc and "Returns" in doc
@@ -57,3 +62,25 @@ def test_every_exception_derives_from_the_base():
         else:
             assert issubclass(obj, pmcal.PmcalError), name
         assert obj.__doc__, name
+
+
+def test_the_lazy_exports_and_the_type_checking_imports_agree():
+    import ast
+    from pathlib import Path
+
+    tree = ast.parse(Path(pmcal.__file__).read_text(encoding="utf-8"))
+    guarded = next(n for n in tree.body if isinstance(n, ast.If) and getattr(n.test, "id", "") == "TYPE_CHECKING")
+    static = {("." * n.level + (n.module or ""), a.name) for n in guarded.body if isinstance(n, ast.ImportFrom)
+              for a in n.names}
+    runtime = {(m, name) for m, names in pmcal._EXPORTS.items() for name in names}
+    assert static == runtime
+    assert set(pmcal.__all__) - {"__version__"} == {name for _, name in runtime}
+
+
+def test_import_pmcal_imports_no_implementation_module():
+    import subprocess
+    import sys
+
+    code = "import sys, pmcal; print(sorted(m for m in sys.modules if m.startswith('pmcal.')))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"

@@ -23,21 +23,9 @@ _DESCRIPTION = (
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every registered subcommand."""
-    from . import _info, _simulate
+    from . import _bench, _files, _info, _simulate
 
-    modules = [_info, _simulate]
-    try:
-        from . import _files
-
-        modules.append(_files)
-    except ImportError:  # pragma: no cover - not yet present in a partial checkout
-        pass
-    try:
-        from . import _bench
-
-        modules.append(_bench)
-    except ImportError:  # pragma: no cover
-        pass
+    modules = [_info, _simulate, _files, _bench]
     parser = argparse.ArgumentParser(prog="pmcal", description=_DESCRIPTION)
     parser.add_argument("--version", action="version", version=f"pmcal {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -47,9 +35,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _version() -> str:
-    from .. import __version__
+    import pmcal
 
-    return __version__
+    return pmcal.__version__
 
 
 def main(argv: Sequence[str] | None = None) -> int:
