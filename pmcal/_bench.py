@@ -25,6 +25,7 @@ Run ``pmcal bench`` (``--quick`` for a smoke run, ``--json`` for a JSON document
 
 from __future__ import annotations
 
+import functools
 import sys
 import time
 from collections.abc import Callable
@@ -210,6 +211,11 @@ class BoxWorkspace(Workspace):
         return {"type": "box", "low": list(self.low), "high": list(self.high), "margin": self.margin}
 
 
+def _fixed_workspace(box: Workspace, context: Any) -> Workspace:
+    """A workspace callback that returns the same box whatever the margin."""
+    return box
+
+
 def cable_array_spec(n_legs: int, radius: float = 2.0) -> MechanismSpec:
     """A point ``p = (x, y)`` held by ``n_legs`` cables from anchors on a circle.
 
@@ -233,7 +239,7 @@ def cable_array_spec(n_legs: int, radius: float = 2.0) -> MechanismSpec:
     return MechanismSpec(
         name=f"bench-cable-array-{n_legs}", description=f"synthetic planar cable array, {n_legs} legs",
         pose=(Coordinate(x, "m", "point x"), Coordinate(y, "m", "point y")), leg=leg, legs=legs,
-        working_mode="taut", assembly_mode="n/a (over-constrained point)", workspace=lambda context: box,
+        working_mode="taut", assembly_mode="n/a (over-constrained point)", workspace=functools.partial(_fixed_workspace, box),
         home=(0.0, 0.0), noise=NoiseModel(1e-4, 1e-4),
     )
 
@@ -371,7 +377,7 @@ def run_benchmarks(quick: bool = False, progress: bool = False) -> list[dict]:
         Print each benchmark's name on standard error as it starts.
     """
     legs = (6, 50) if quick else (6, 50, 200, 1000)
-    jobs: list[tuple[str, Callable[[], dict]]] = [
+    jobs: list[tuple[str, Callable[[], dict | list[dict]]]] = [
         ("pose design", lambda: bench_design(quick=quick)),
         ("pose design step", lambda: bench_design_step(quick=quick)),
         ("identification", lambda: bench_identification(quick=quick)),

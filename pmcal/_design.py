@@ -517,6 +517,7 @@ def _exchange(
         value, rank, obs, vt = _evaluate(problem, idx)
         if best is None or value > best[1]:
             best = (idx, value, rank, obs, vt, exchanges, converged, history)
+    assert best is not None  # n_starts >= 1
     idx, value, rank, obs, vt, exchanges, converged, history = best
     if rank < n:
         raise _singular_error(scaled, rank, vt, f"design of {problem.n_poses} poses ({n_starts} starts)")
@@ -653,8 +654,8 @@ def naive_exchange_design(
     return _exchange(pool, n_poses, criterion, n_starts, seed, prediction, max_iter, fixed, scorer)
 
 
-exchange_design.__doc__ += _COMMON_DOC
-naive_exchange_design.__doc__ += _COMMON_DOC
+exchange_design.__doc__ = (exchange_design.__doc__ or "") + _COMMON_DOC
+naive_exchange_design.__doc__ = (naive_exchange_design.__doc__ or "") + _COMMON_DOC
 
 
 def exhaustive_design(
@@ -704,6 +705,7 @@ def exhaustive_design(
         k = int(np.argmax(vals))
         if best_idx is None or vals[k] > best_val:
             best_val, best_idx = vals[k], c[k]
+    assert best_idx is not None  # at least one combination
     value, rank, obs, vt = _evaluate(problem, best_idx)
     if rank < n:
         raise _singular_error(scaled, rank, vt, f"combination of {problem.n_poses} poses")

@@ -8,6 +8,8 @@ coordinates are told apart by their units and reported separately.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from ._model import KinematicModel
@@ -119,7 +121,7 @@ def accuracy(model: KinematicModel, targets, calibrated: ParameterSet, real: Par
     nominal = nominal or model.nominal
     before = positioning_errors(model, targets, nominal, real)
     after = positioning_errors(model, targets, calibrated, real)
-    out = _stats(before["position"], after["position"])
+    out: dict[str, Any] = dict(_stats(before["position"], after["position"]))
     out["points"] = int(len(targets))
     if "orientation" in before:
         out["orientation"] = _stats(before["orientation"], after["orientation"])

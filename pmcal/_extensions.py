@@ -21,7 +21,7 @@ _HOOKS = {"strategy": "pmcal_strategies", "estimator": "pmcal_estimators", "crit
 _loaded = False
 
 
-class ExtensionTable(dict, Generic[T]):  # type: ignore[type-arg]
+class ExtensionTable(dict, Generic[T]):
     """A table of named extensions of one kind.
 
     Parameters

@@ -125,7 +125,7 @@ def identifiability(C: np.ndarray, names: Sequence[str], *, cond_limit: float = 
             terms = [f"{v[j]:+.3g}*{names[j]}" for j in order if abs(v[j]) >= 0.05 * np.abs(v).max()]
             weak.append(" ".join(terms) + f" (s/s_max = {rel[i]:.1e})")
     for j in np.flatnonzero(zero):
-        msg = f"{names[j]} has no effect on any residual"
+        msg = f"{names[int(j)]} has no effect on any residual"
         if msg not in weak:
             weak.insert(0, msg)
     ok = rank == n and cond <= cond_limit
@@ -202,9 +202,9 @@ class IdentificationResult:
     regressor_shape: tuple[int, int]
     method: str
     weighted: bool
-    C: np.ndarray = field(repr=False, default=None)
+    C: np.ndarray = field(repr=False, default_factory=lambda: np.empty((0, 0, 0)))
     fixed: tuple[str, ...] = ()
-    whitened: np.ndarray = field(repr=False, default=None)
+    whitened: np.ndarray = field(repr=False, default_factory=lambda: np.empty((0, 0)))
 
     def leg_values(self, i: int) -> np.ndarray:
         """Identified parameters of the ``i``-th identified leg."""

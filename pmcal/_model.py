@@ -122,7 +122,7 @@ class KinematicModel:
         self.default_real = None
         if all(d.real is not None for d in spec.legs):
             self.default_real = ParameterSet.from_mapping(
-                self.legs, self.parameter_names, {d.name: d.real for d in spec.legs}
+                self.legs, self.parameter_names, {d.name: d.real for d in spec.legs if d.real is not None}
             )
 
     def workspace(self, margin: float | None = None):

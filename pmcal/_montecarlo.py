@@ -9,6 +9,7 @@ optionally, the workspace RMS positioning error after calibration.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -99,7 +100,7 @@ class MonteCarloResult:
 
     def to_dict(self) -> dict:
         """JSON-ready summary."""
-        out = {"mechanism": self.mechanism, "trials": self.trials, "seed": self.seed,
+        out: dict[str, Any] = {"mechanism": self.mechanism, "trials": self.trials, "seed": self.seed,
                "settings": self.settings, "strategies": {}}
         for name, st in self.statistics.items():
             legs = []
@@ -158,7 +159,7 @@ def _trial_measurements(model: KinematicModel, proto: CalibrationProtocol, plan:
     return [Measurements.concatenate(p) for p in parts]
 
 
-def _chunk(model: KinematicModel, protocols: dict[str, CalibrationProtocol], plans: dict[str, Plan], trials: range,
+def _chunk(model: KinematicModel, protocols: dict[str, CalibrationProtocol], plans: dict[str, Plan], chunk: range,
            cfg: dict, grid) -> list[dict]:
     """Several trials of every strategy in one task, identified together.
 
@@ -166,7 +167,7 @@ def _chunk(model: KinematicModel, protocols: dict[str, CalibrationProtocol], pla
     :meth:`CalibrationProtocol.identify_batch` (the estimator's batched path), and the workspace
     error of every trial is evaluated in one batched pass.
     """
-    trials = list(trials)
+    trials = list(chunk)
     L, n = model.n_legs, model.n_params
     truths = [disturbed_parameters(model, cfg["real_sigma"], _stream(cfg["seed"], 5, t)) if cfg["real_sigma"]
               else cfg["real"] for t in trials]

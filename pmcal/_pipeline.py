@@ -200,7 +200,7 @@ class CalibrationResult:
     graph: Any = field(repr=False)
     options: dict = field(default_factory=dict)
     source: str = "simulation"
-    covariance: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
+    covariance: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)), repr=False)
     outliers: list[dict[str, Any]] = field(default_factory=list)
 
     # -- the views of the file workflow's former report --------------------------------------
@@ -215,7 +215,7 @@ class CalibrationResult:
         return {lo.leg: lo.index for lo in self.legs}
 
     @property
-    def rows(self) -> dict[str, np.ndarray]:
+    def rows(self) -> dict[str, np.ndarray | None]:
         """Per leg name, the measurement rows it was identified from."""
         return {lo.leg: lo.rows for lo in self.legs}
 
@@ -452,7 +452,7 @@ class CalibrationProtocol:
         """Solve one identification problem; file measurements get their file lines in errors."""
         rows, legs = sub.rows, list(sub.legs)
         try:
-            return identify(self.model, legs, measurements.poses[rows], measurements.joints[np.ix_(rows, legs)],
+            return identify(self.model, legs, measurements.poses[rows], measurements.joints[np.ix_(rows, np.array(legs))],
                             initial.array[legs], method=self.estimator, noise=self.noise)
         except IdentifiabilityError as exc:
             if measurements.lines is None:

@@ -186,7 +186,7 @@ class Registry:
         for impl in self.manager.hook.pmcal_mechanisms.get_hookimpls():
             info = self._info.get(impl.plugin_name, PluginInfo(impl.plugin_name, "<unknown>", ""))
             try:
-                specs = list(impl.function())
+                specs = list(impl.function())  # type: ignore[call-overload]
                 for spec in specs:
                     validate_spec(spec, plugin=info.plugin)
             except Exception as exc:

@@ -18,7 +18,6 @@ from typing import TYPE_CHECKING, Any
 import sympy
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ._model import KinematicModel
     from ._workspace import Workspace
 
 __all__ = [
@@ -222,8 +221,9 @@ class MechanismSpec:
     assembly_mode : str
         Plain-language statement of the assembly mode (the forward-kinematics branch).
     workspace : callable
-        ``workspace(model, margin) -> Workspace``: the usable workspace for the nominal model
-        and a conditioning margin.
+        ``workspace(context) -> Workspace``: the usable workspace for the nominal parameters
+        and the conditioning margin ``context.margin`` (a :class:`pmcal.WorkspaceContext`). The
+        former ``workspace(model, margin)`` still works, with a DeprecationWarning.
     forward : callable, optional
         Closed-form forward kinematics ``forward(q, legs_phi) -> poses`` with ``q`` of shape
         ``(N, n_legs)`` and ``legs_phi`` a list of per-leg parameter arrays; returns ``(N, m)``
@@ -254,7 +254,7 @@ class MechanismSpec:
     legs: tuple[LegData, ...]
     working_mode: str
     assembly_mode: str
-    workspace: Callable[[KinematicModel, float], Workspace]
+    workspace: Callable[..., Workspace]
     forward: Callable[..., Any] | None = None
     home: tuple[float, ...] | None = None
     default_margin: float = 0.3

@@ -135,6 +135,10 @@ def check_workspace_signature(spec: MechanismSpec, plugin: str) -> None:
             "(pmcal.WorkspaceContext)", stacklevel=4)
 
 
+#: What the workspace helpers take: the workspace callback's context, or a model.
+Kinematics = "KinematicModel | WorkspaceContext"
+
+
 def call_workspace(model: KinematicModel, margin: float) -> Workspace:
     """Call the spec's workspace callback with a :class:`WorkspaceContext` (or, deprecated, the model)."""
     fn = model.spec.workspace
@@ -262,7 +266,7 @@ class BoxWorkspace(Workspace):
 
     def __init__(
         self,
-        model: KinematicModel,
+        model: KinematicModel | WorkspaceContext,
         lower: Sequence[float],
         upper: Sequence[float],
         margin: float = 0.0,
@@ -271,7 +275,7 @@ class BoxWorkspace(Workspace):
         reference: Sequence[float] | None = None,
     ):
         # The spec, not the model, is kept across pickling (a model pickles its workspaces).
-        self._model: KinematicModel | None = model
+        self._model: KinematicModel | WorkspaceContext | None = model
         self._spec = model.spec
         self.name = model.name
         self.pose_names = tuple(model.pose_names)
@@ -456,7 +460,7 @@ class BoxWorkspace(Workspace):
 
 
 def inscribed_radius(
-    model: KinematicModel,
+    model: KinematicModel | WorkspaceContext,
     params: ParameterSet,
     center,
     margin: float,
@@ -509,7 +513,7 @@ def inscribed_radius(
 
 
 def maximal_inscribed_disc(
-    model: KinematicModel,
+    model: KinematicModel | WorkspaceContext,
     params: ParameterSet,
     margin: float,
     *,

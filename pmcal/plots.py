@@ -92,6 +92,7 @@ def plot_parameter_errors(results: Mapping[str, CalibrationResult], path) -> Pat
     if any(r.real is None for r in results.values()):
         raise DataError("parameter errors need the real parameters (a simulation)")
     nominal, real = first.nominal, first.real
+    assert real is not None  # checked above, for the type checker
     names = list(nominal.names)
     units = _param_units(first)
     L = len(nominal.legs)

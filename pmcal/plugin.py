@@ -23,19 +23,11 @@ ENTRY_POINT_GROUP = "pmcal"
 
 
 
-class _HookspecMarker(pluggy.HookspecMarker):
-    """Decorator marking pmcal's hook specifications (used in :mod:`pmcal.hookspecs` only)."""
-
-
-class _HookimplMarker(pluggy.HookimplMarker):
-    """Decorator marking a plugin's implementation of a pmcal hook.
-
-    Use it on module-level functions named after the hook (``pmcal_mechanisms``). pluggy's
-    options (``tryfirst``, ``trylast``, ``hookwrapper``, ``optionalhook``) are accepted.
-    """
-
-
-hookspec = _HookspecMarker(PROJECT_NAME)
-hookimpl = _HookimplMarker(PROJECT_NAME)
+#: Decorator marking pmcal's hook specifications (used in :mod:`pmcal.hookspecs` only).
+hookspec = pluggy.HookspecMarker(PROJECT_NAME)
+#: Decorator marking a plugin's implementation of a pmcal hook. Use it on module-level functions
+#: named after the hook (``pmcal_mechanisms``); pluggy's options (``tryfirst``, ``trylast``,
+#: ``hookwrapper``, ``optionalhook``) are accepted.
+hookimpl = pluggy.HookimplMarker(PROJECT_NAME)
 
 __all__ = ["PROJECT_NAME", "ENTRY_POINT_GROUP", "hookspec", "hookimpl"]

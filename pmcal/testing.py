@@ -19,6 +19,7 @@ worst discrepancy. pmcal's own plugins pass every check in pmcal's test suite.
 
 from __future__ import annotations
 
+import pickle
 from collections.abc import Callable, Iterable
 
 import numpy as np
@@ -39,6 +40,7 @@ __all__ = [
     "check_round_trip",
     "check_workspace",
     "check_zero_noise_identification",
+    "check_pickle",
     "parametrize_with_checks",
     "CHECKS",
 ]
@@ -210,6 +212,40 @@ def check_zero_noise_identification(mechanism, tol: float = 1e-9) -> None:
     assert err < tol, f"{model.name}: zero-noise identification error {err:.2e} > {tol}"
 
 
+def check_pickle(mechanism) -> None:
+    """A built model, with its workspace, pickles and comes back with the same kinematics.
+
+    The process and Dask executors ship models to their workers by pickling the spec (module
+    functions are pickled by reference), so every callable of the spec must be importable by
+    name: a module-level function, not a lambda or a function nested in another.
+    """
+    model = _model(mechanism)
+    spec = model.spec
+    for label, fn in (("workspace callback", spec.workspace), ("forward kinematics", spec.forward)):
+        if fn is None:
+            continue
+        try:
+            pickle.dumps(fn)
+        except Exception as exc:  # pickling errors come in many types
+            raise AssertionError(
+                f"{model.name}: the spec's {label} {fn!r} does not pickle ({type(exc).__name__}: {exc}); the process "
+                "and Dask executors ship the model to their workers by pickling its spec: define it at module level "
+                "(def workspace(context): ...) instead of as a lambda or a nested function"
+            ) from None
+    ws = model.workspace()
+    try:
+        again = pickle.loads(pickle.dumps(model))
+        ws_again = pickle.loads(pickle.dumps(ws))
+    except Exception as exc:
+        raise AssertionError(f"{model.name}: the model or its workspace does not pickle: {type(exc).__name__}: {exc}") from None
+    assert again.name == model.name and again.nominal == model.nominal, f"{model.name}: unpickled model differs"
+    poses = _poses(model, 20, seed=5)
+    assert np.array_equal(again.inverse(poses, again.nominal), model.inverse(poses, model.nominal)), (
+        f"{model.name}: the unpickled model's inverse kinematics differ"
+    )
+    assert ws_again.contains(poses).all(), f"{model.name}: the unpickled workspace no longer contains its samples"
+
+
 CHECKS: tuple[Callable, ...] = (
     check_spec,
     check_structure,
@@ -218,6 +254,7 @@ CHECKS: tuple[Callable, ...] = (
     check_round_trip,
     check_workspace,
     check_zero_noise_identification,
+    check_pickle,
 )
 
 

@@ -147,3 +147,9 @@ def test_the_kit_catches_an_unfiltered_workspace():
     spec = dataclasses.replace(SPEC, name="test-3rpr-plain", workspace=lambda context: _PlainBox())
     with pytest.raises(AssertionError, match="less well conditioned than the workspace's margin 0.3"):
         pmcal.testing.check_workspace(spec)
+
+
+def test_the_kit_tells_how_to_fix_a_workspace_lambda():
+    spec = dataclasses.replace(SPEC, name="test-3rpr-lambda", workspace=lambda context: box_workspace(context))
+    with pytest.raises(AssertionError, match="module level .*instead of as a lambda"):
+        pmcal.testing.check_pickle(spec)

@@ -235,7 +235,7 @@ def workspace(context: pmcal.WorkspaceContext) -> GoughWorkspace:
         [limits[leg] for leg in context.legs],
         context.margin,
         characteristic_length=extras["characteristic_length"],
-        reference=context.spec.home,
+        reference=HOME,
     )
 
 
@@ -255,7 +255,7 @@ def make_spec(gain: bool = False) -> MechanismSpec:
     """
     length = rho0 + g * q if gain else rho0 + q
     solution = (sympy.sqrt(_d2) - rho0) / g if gain else sympy.sqrt(_d2) - rho0
-    parameters = _PARAMETERS
+    parameters: tuple[Parameter, ...] = _PARAMETERS
     if gain:
         parameters += (Parameter(g, "1", "encoder gain: leg length = rho0 + g q"),)
     leg = LegTemplate(

@@ -195,7 +195,7 @@ class GoughWorkspace(pmcal.BoxWorkspace):
             rb[2] * u[0] - rb[0] * u[2],
             rb[0] * u[1] - rb[1] * u[0],
         ]
-        scale = 1.0 / self.characteristic_length
+        scale = 1.0 / float(self.characteristic_length or 1.0)
         G = np.empty((n, A.shape[0], 6))
         G[:, :, 0], G[:, :, 1], G[:, :, 2] = u
         # w_a = R e_x (first column of R), w_b = Rz(c) e_y = (-sin c, cos c, 0), w_c = e_z
