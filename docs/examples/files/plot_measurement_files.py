@@ -79,7 +79,7 @@ print(f"held-out joint residuals: RMS {held['rms']:.2e} {held['unit']} calibrate
 # Where the poses are, and the error they predict
 # -----------------------------------------------
 
-grid, predicted = pmcal._workflow.predicted_error_map(model, params, cov, n=2000)
+grid, predicted = pmcal.predicted_error_map(model, params, cov, n=2000)
 fig, ax = plt.subplots(figsize=(6.5, 6), layout="constrained")
 art = ax.tricontourf(grid[:, 0], grid[:, 1], predicted * 1e6, levels=20, cmap="magma")
 fig.colorbar(art, ax=ax, label="predicted RMS position error [µm]")
