@@ -37,6 +37,7 @@ import sympy
 
 from . import Coordinate, IKBranch, LegData, LegTemplate, MechanismSpec, NoiseModel, Parameter
 from ._bench_design import _structured_pool, bench_design
+from ._bench_startup import bench_startup
 from ._design import _column_scale, _FastScorer, _ridge_for
 from ._identify import identify
 from ._model import KinematicModel
@@ -384,6 +385,7 @@ def run_benchmarks(quick: bool = False, progress: bool = False) -> list[dict]:
         *[(f"legs {L}", (lambda L=L: bench_legs(L))) for L in legs],
         ("monte carlo", lambda: bench_monte_carlo(quick=quick)),
         ("overhead", lambda: bench_overhead(quick=quick)),
+        ("start-up", lambda: bench_startup(quick=quick)),
     ]
     results = []
     for label, job in jobs:
