@@ -3,11 +3,12 @@
 An estimator minimises ``0.5 ||b(z)||^2`` for a batch of ``T`` independent problems of the
 same shape (Monte Carlo trials; a single identification is a batch of one), so the single and
 the batched paths are the same code and give the same numbers. The problem supplies, at the
-current unknowns ``z (T, p)``, the residual ``b (T, R)``, its Jacobian ``A (T, R, p)`` with the
-sign convention ``b(z + dz) ~ b(z) - A dz``, and a mask of the trials where it could be
-evaluated (a measured pose a leg cannot reach with the current estimate gives ``False``).
-``weighted`` asks the problem for residuals whitened by their noise covariance (generalised
-least squares) instead of the raw ones (ordinary least squares, the paper's Eq. 5).
+current unknowns ``z (T, p)``, a :class:`~pmcal._linearization.Linearization`: the residuals
+``b (T, R)``, the (damped) least-squares step of the linear model ``b(z + dz) ~ b(z) - A dz``,
+the cost that model predicts, and a mask of the trials where the residuals could be evaluated
+(a measured pose a leg cannot reach with the current estimate gives ``False``). ``weighted``
+asks the problem for residuals whitened by their noise covariance (generalised least squares)
+instead of the raw ones (ordinary least squares, the paper's Eq. 5).
 
 The table :data:`ESTIMATORS` maps a method name to its class; :func:`get_estimator` is the one
 place a name becomes an object. A third party adds an estimator by subclassing
@@ -24,6 +25,7 @@ from typing import Any, ClassVar, Protocol
 import numpy as np
 
 from ._extensions import ExtensionTable
+from ._linearization import Linearization
 from .exceptions import DataError
 
 __all__ = [
@@ -43,8 +45,12 @@ class LeastSquaresProblem(Protocol):
 
     n_trials: int
 
-    def linearize(self, z: np.ndarray, weighted: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(b (T, R), A (T, R, p), valid (T,))`` at the unknowns ``z (T, p)``."""
+    def start(self) -> np.ndarray:
+        """The starting unknowns ``z0 (T, p)``."""
+        ...
+
+    def linearize(self, z: np.ndarray, weighted: bool) -> Linearization:
+        """The residuals and their linear model at the unknowns ``z (T, p)``."""
         ...
 
 
@@ -127,23 +133,6 @@ class Estimator(ABC):
         return np.linalg.norm(step, axis=-1) <= self.xtol * (1.0 + np.linalg.norm(z, axis=-1))
 
 
-def _lstsq(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Least-squares solutions of a stack ``A (T, R, p)``, ``b (T, R)`` by Householder QR."""
-    Q, R = np.linalg.qr(A)
-    rhs = np.einsum("trp,tr->tp", Q, b)
-    with np.errstate(all="ignore"):
-        try:
-            return np.linalg.solve(R, rhs[..., None])[..., 0]
-        except np.linalg.LinAlgError:  # a singular R in some trial: NaN there, the others solved
-            out = np.full(rhs.shape, np.nan)
-            for t in range(R.shape[0]):
-                try:
-                    out[t] = np.linalg.solve(R[t], rhs[t])
-                except np.linalg.LinAlgError:
-                    pass
-            return out
-
-
 class GaussNewton(Estimator):
     """The paper's Gauss-Newton iteration (Eq. 14), each step a QR least-squares solve."""
 
@@ -151,7 +140,7 @@ class GaussNewton(Estimator):
     description = "Gauss-Newton (the paper's Eq. 14), steps by QR least squares"
 
     def fit(self, problem: LeastSquaresProblem, z0: np.ndarray) -> EstimatorFit:
-        """Iterate ``z += lstsq(A, b)`` until the step is below ``xtol`` (each problem on its own)."""
+        """Iterate ``z += step`` (the least-squares step) until it is below ``xtol``, each problem on its own."""
         z = np.array(z0, dtype=float)
         T = z.shape[0]
         active = np.ones(T, bool)
@@ -159,7 +148,8 @@ class GaussNewton(Estimator):
         diverged = np.zeros(T, bool)
         iterations = np.zeros(T, int)
         status = ["maximum number of iterations reached"] * T
-        b, A, valid = problem.linearize(z, self.weighted)
+        lin = problem.linearize(z, self.weighted)
+        valid = lin.valid
         for it in range(1, self.max_iter + 1):
             bad = active & ~valid
             for t in np.flatnonzero(bad):
@@ -168,7 +158,7 @@ class GaussNewton(Estimator):
             active &= valid
             if not active.any():
                 break
-            step = _lstsq(A, b)
+            step = lin.step()
             finite = np.isfinite(step).all(axis=1)
             for t in np.flatnonzero(active & ~finite):
                 status[t] = f"diverged: non-finite Gauss-Newton step at iteration {it}"
@@ -184,8 +174,8 @@ class GaussNewton(Estimator):
             active &= ~done
             if not active.any():
                 break
-            b, A, valid = problem.linearize(z, self.weighted)
-            valid = valid | ~active  # finished problems stay valid
+            lin = problem.linearize(z, self.weighted)
+            valid = lin.valid | ~active  # finished problems stay valid
         return EstimatorFit(z, iterations, success, tuple(status), diverged)
 
 
@@ -202,48 +192,42 @@ class LevenbergMarquardt(Estimator):
     name = "levenberg-marquardt"
     description = "Levenberg-Marquardt (Marquardt scaling, Nielsen damping), robust to poor starts"
 
-    #: Initial damping relative to the largest diagonal entry of ``A^T A`` (scaled units).
+    #: Initial damping ``lambda`` (relative to ``diag(A^T A)``, Marquardt's scaling).
     initial_damping: ClassVar[float] = 1e-3
 
     def fit(self, problem: LeastSquaresProblem, z0: np.ndarray) -> EstimatorFit:
         """Damped Gauss-Newton steps, accepted when they lower the cost (each problem on its own)."""
         z = np.array(z0, dtype=float)
-        T, p = z.shape
-        b, A, valid = problem.linearize(z, self.weighted)
+        T = z.shape[0]
+        lin = problem.linearize(z, self.weighted)
         success = np.zeros(T, bool)
-        diverged = ~valid
+        diverged = ~lin.valid
         status = ["maximum number of evaluations reached"] * T
         for t in np.flatnonzero(diverged):
             status[t] = "diverged: the residuals cannot be evaluated at the start"
-        active = valid.copy()
+        active = lin.valid.copy()
         evaluations = np.ones(T, int)
-        cost = 0.5 * np.einsum("tr,tr->t", b, b)
-        lam = np.full(T, np.nan)
+        cost = lin.cost
+        lam = np.full(T, self.initial_damping)
         nu = np.full(T, 2.0)
         for _ in range(10 * self.max_iter):
             if not active.any():
                 break
-            d2 = np.einsum("trp,trp->tp", A, A)
-            d2 = np.where(d2 > 0, d2, 1.0)
-            lam = np.where(np.isnan(lam), self.initial_damping, lam)
-            aug = np.concatenate([A, np.sqrt(lam)[:, None, None] * np.sqrt(d2)[:, None, :] * np.eye(p)], axis=1)
-            step = _lstsq(aug, np.concatenate([b, np.zeros((T, p))], axis=1))
+            step = lin.step(lam)
             step[~active] = 0.0
             finite = np.isfinite(step).all(axis=1)
             step[~finite] = 0.0
             trial = z + step
-            b2, A2, valid2 = problem.linearize(trial, self.weighted)
+            lin2 = problem.linearize(trial, self.weighted)
             evaluations[active] += 1
-            cost2 = np.where(valid2 & finite, 0.5 * np.einsum("tr,tr->t", b2, b2), np.inf)
-            model_b = b - np.einsum("trp,tp->tr", A, step)
-            predicted = cost - 0.5 * np.einsum("tr,tr->t", model_b, model_b)
+            cost2 = np.where(lin2.valid & finite, lin2.cost, np.inf)
+            predicted = cost - lin.model_cost(step)
             with np.errstate(all="ignore"):
                 rho = (cost - cost2) / predicted
             accept = active & (cost2 < cost)
             small = self._small(step, trial)
             z = np.where(accept[:, None], trial, z)
-            b = np.where(accept[:, None], b2, b)
-            A = np.where(accept[:, None, None], A2, A)
+            lin = lin.merge(lin2, accept)
             # converged: a tiny accepted step, or a tiny step that cannot lower the cost any more
             done = active & small & (accept | np.isfinite(cost2))
             done |= active & (np.where(accept, cost2, cost) <= 0.0)

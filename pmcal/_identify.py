@@ -23,6 +23,7 @@ import numpy as np
 
 from . import _covariance
 from ._estimators import Estimator, EstimatorFit, get_estimator
+from ._linearization import DenseLinearization
 from ._model import KinematicModel
 from ._types import NoiseModel
 from .exceptions import ConvergenceError, DataError, IdentifiabilityError, NotFittedError, UnreachablePoseError
@@ -330,8 +331,8 @@ class JointSpaceProblem:
         Lc = np.linalg.cholesky(S)
         return [np.linalg.solve(Lc, a[..., None])[..., 0] if v else np.linalg.solve(Lc, a) for a, v in zip(arrays, vector)]
 
-    def linearize(self, z: np.ndarray, weighted: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(b (T, N L), A (T, N L, p), valid (T,))`` for an estimator (see :mod:`pmcal._estimators`)."""
+    def linearize(self, z: np.ndarray, weighted: bool) -> DenseLinearization:
+        """The residuals ``b (T, N L)`` and Jacobian ``A (T, N L, p)`` for an estimator (:mod:`pmcal._estimators`)."""
         e, C, S, reached = self.evaluate(z)
         valid = reached.all(axis=(1, 2))
         A = self.stacked(C)
@@ -340,7 +341,7 @@ class JointSpaceProblem:
         T = self.n_trials
         b = np.where(valid[:, None], e.reshape(T, -1), 0.0)
         A = np.where(valid[:, None, None], A.reshape(T, -1, self.n_unknowns), 0.0)
-        return b, A, valid
+        return DenseLinearization(b, A, valid)
 
     def unreachable(self, z: np.ndarray, t: int = 0) -> tuple[str, np.ndarray]:
         """The first leg (name) that cannot reach some measured pose of data set ``t``, and those poses."""
@@ -388,15 +389,15 @@ def _check_start(problem: JointSpaceProblem, estimator: Estimator, cond_limit: f
             f"got joint sigma {problem.sq}: state the noise, or use ordinary least squares"
         )
     first = problem.take(0)
-    b, A, valid = first.linearize(z0[:1], estimator.weighted)
-    if not valid[0]:
+    lin = first.linearize(z0[:1], estimator.weighted)
+    if not lin.valid[0]:
         leg, bad = first.unreachable(z0[:1])
         raise UnreachablePoseError(
             f"leg {leg!r} of {model.name} cannot reach measured pose(s) {', '.join(map(str, bad[:5]))} with the "
             f"starting parameters (first: {dict(zip(model.pose_names, problem.poses[0, bad[0]].tolist()))}, SI units)",
             leg=leg, indices=bad,
         )
-    report = identifiability(A[0], problem.names, cond_limit=cond_limit)
+    report = identifiability(lin.jacobian()[0], problem.names, cond_limit=cond_limit)
     if not report.identifiable:
         legs = ", ".join(model.legs[k] for k in problem.legs)
         kind = "rank deficient" if report.rank < report.n_parameters else "ill conditioned"
@@ -524,8 +525,8 @@ def _result(sol: _Solution, estimator: Estimator, cond_limit: float, t: int = 0)
     """The :class:`IdentificationResult` of data set ``t`` of a solution."""
     problem, model = sol.problem, sol.problem.model
     N, L = problem.n_poses, len(problem.legs)
-    b, A, _ = problem.take(t).linearize(sol.fit.z[t : t + 1], estimator.weighted)
-    report = identifiability(A[0], problem.names, cond_limit=cond_limit)
+    lin = problem.take(t).linearize(sol.fit.z[t : t + 1], estimator.weighted)
+    report = identifiability(lin.jacobian()[0], problem.names, cond_limit=cond_limit)
     cov, crb = sol.cov[t], sol.crb[t]
     std = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     corr = np.full(cov.shape, np.nan) if problem.noiseless else _covariance.correlation(cov)
@@ -544,7 +545,7 @@ def _result(sol: _Solution, estimator: Estimator, cond_limit: float, t: int = 0)
         success=bool(sol.fit.success[t]),
         status=sol.fit.status[t],
         iterations=int(sol.fit.iterations[t]),
-        cost=0.5 * float(b[0] @ b[0]),
+        cost=float(lin.cost[0]),
         residuals=sol.e[t],
         chi2_dof=chi2,
         outliers=np.flatnonzero(np.abs(white).max(axis=1) > 4.0),

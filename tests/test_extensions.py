@@ -31,8 +31,8 @@ class ScipyTRF(pmcal.Estimator):
 
     def fit(self, problem, z0):
         assert z0.shape[0] == 1, "one problem at a time"
-        sol = least_squares(lambda z: problem.linearize(z[None], self.weighted)[0][0],
-                            z0[0], jac=lambda z: -problem.linearize(z[None], self.weighted)[1][0],
+        sol = least_squares(lambda z: problem.linearize(z[None], self.weighted).b[0],
+                            z0[0], jac=lambda z: -problem.linearize(z[None], self.weighted).jacobian()[0],
                             method="trf", xtol=1e-15, ftol=1e-15, gtol=1e-15)
         status = ("converged: " if sol.success else "not converged: ") + str(sol.message)
         return pmcal.EstimatorFit(sol.x[None], np.array([sol.nfev]), np.array([bool(sol.success)]), (status,),

@@ -1,0 +1,119 @@
+"""Linearisations of least-squares problems: what an estimator works with at one iterate.
+
+At the unknowns ``z (T, p)`` of a batch of ``T`` problems, a linearisation holds the residuals
+``b (T, R)`` (whitened when the estimator weights them) and knows the Jacobian ``A`` with the
+sign convention ``b(z + dz) ~ b(z) - A dz``. Estimators only ask it for
+
+* :meth:`Linearization.step`: the (damped) least-squares step
+  ``argmin ||A dz - b||^2 + lambda ||D dz||^2`` with Marquardt's scaling ``D^2 = diag(A^T A)``;
+* :meth:`Linearization.model_cost`: ``0.5 ||b - A dz||^2``, the cost the linear model predicts;
+* :meth:`Linearization.merge`: the trials of another linearisation where a mask is true.
+
+:class:`DenseLinearization` stores ``A`` and solves by QR. Problems with structure (nuisance
+unknowns per measured pose, parameters shared by every leg) supply their own linearisation that
+eliminates the structured blocks by Schur complements (:mod:`pmcal._coupled`), so an estimator
+never forms a matrix whose size grows with the square of the number of legs or poses.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+
+__all__ = ["Linearization", "DenseLinearization", "lstsq"]
+
+
+def lstsq(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Least-squares solutions of a stack ``A (T, R, p)``, ``b (T, R)`` by Householder QR.
+
+    A trial whose triangular factor is singular gets NaN (the others are solved).
+    """
+    Q, R = np.linalg.qr(A)
+    rhs = np.einsum("trp,tr->tp", Q, b)
+    with np.errstate(all="ignore"):
+        try:
+            return np.linalg.solve(R, rhs[..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            out = np.full(rhs.shape, np.nan)
+            for t in range(R.shape[0]):
+                try:
+                    out[t] = np.linalg.solve(R[t], rhs[t])
+                except np.linalg.LinAlgError:
+                    pass
+            return out
+
+
+class Linearization(ABC):
+    """The residuals and the linear model of a batch of least-squares problems at one iterate.
+
+    Attributes
+    ----------
+    b : ndarray, shape (T, R)
+        Residuals (whitened when the estimator weights them); zero for invalid trials.
+    valid : ndarray of bool, shape (T,)
+        Trials whose residuals could be evaluated (every leg reaches every measured pose).
+    """
+
+    b: np.ndarray
+    valid: np.ndarray
+
+    @property
+    def cost(self) -> np.ndarray:
+        """``0.5 ||b||^2`` per trial, shape ``(T,)``."""
+        return 0.5 * np.einsum("tr,tr->t", self.b, self.b)
+
+    @abstractmethod
+    def step(self, damping: np.ndarray | None = None) -> np.ndarray:
+        """The step ``(T, p)``: least squares, damped by ``damping (T,)`` (Marquardt) when given."""
+
+    @abstractmethod
+    def model_cost(self, step: np.ndarray) -> np.ndarray:
+        """``0.5 ||b - A step||^2`` per trial: the cost the linear model predicts after ``step``."""
+
+    @abstractmethod
+    def merge(self, other: Linearization, take: np.ndarray) -> Linearization:
+        """A linearisation with the trials of ``other`` where ``take (T,)`` is true, of this one elsewhere."""
+
+    def jacobian(self) -> np.ndarray:
+        """The dense Jacobian ``A (T, R, p)`` (structured linearisations may build it on demand)."""
+        raise NotImplementedError(f"{type(self).__name__} does not form its Jacobian densely")
+
+
+class DenseLinearization(Linearization):
+    """A linearisation that stores its Jacobian ``A (T, R, p)`` and solves by QR.
+
+    Parameters
+    ----------
+    b : ndarray, shape (T, R)
+    A : ndarray, shape (T, R, p)
+    valid : ndarray of bool, shape (T,)
+    """
+
+    def __init__(self, b: np.ndarray, A: np.ndarray, valid: np.ndarray):
+        self.b, self.A, self.valid = b, A, valid
+
+    def step(self, damping: np.ndarray | None = None) -> np.ndarray:
+        """QR least squares; with damping, of the matrix augmented by ``sqrt(lambda) D``."""
+        if damping is None:
+            return lstsq(self.A, self.b)
+        T, _, p = self.A.shape
+        d = np.sqrt(np.where((d2 := np.einsum("trp,trp->tp", self.A, self.A)) > 0, d2, 1.0))
+        aug = np.concatenate([self.A, np.sqrt(damping)[:, None, None] * d[:, None, :] * np.eye(p)], axis=1)
+        return lstsq(aug, np.concatenate([self.b, np.zeros((T, p))], axis=1))
+
+    def model_cost(self, step: np.ndarray) -> np.ndarray:
+        """``0.5 ||b - A step||^2``."""
+        r = self.b - np.einsum("trp,tp->tr", self.A, step)
+        return 0.5 * np.einsum("tr,tr->t", r, r)
+
+    def merge(self, other: Linearization, take: np.ndarray) -> DenseLinearization:
+        """Trial by trial, ``other`` where ``take`` is true."""
+        assert isinstance(other, DenseLinearization)
+        return DenseLinearization(np.where(take[:, None], other.b, self.b),
+                                  np.where(take[:, None, None], other.A, self.A),
+                                  np.where(take, other.valid, self.valid))
+
+    def jacobian(self) -> np.ndarray:
+        """``A``."""
+        return self.A
