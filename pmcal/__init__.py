@@ -63,6 +63,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     ),
     ".plugin": ("hookimpl", "hookspec",),
     "._studies": ("run_simulation",),
+    "._setup": ("MeasurementSetup", "SensorFrame", "Target"),
 }
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -132,6 +133,7 @@ if TYPE_CHECKING:  # pragma: no cover
         get_registry,
         list_mechanisms,
     )
+    from ._setup import MeasurementSetup, SensorFrame, Target
     from ._simulation import VirtualMechanism, disturbed_parameters
     from ._strategies import (
         STRATEGIES,
@@ -206,6 +208,9 @@ __all__ = [
     "LegData",
     "MechanismSpec",
     "NoiseModel",
+    "MeasurementSetup",
+    "SensorFrame",
+    "Target",
     # discovery
     "Registry",
     "PluginInfo",

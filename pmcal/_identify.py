@@ -32,6 +32,7 @@ __all__ = [
     "IdentifiabilityReport",
     "IdentificationResult",
     "identifiability",
+    "identifiability_from_information",
     "identify",
     "identify_batch",
     "predicted_covariance",
@@ -114,9 +115,37 @@ def identifiability(C: np.ndarray, names: Sequence[str], *, cond_limit: float = 
     else:  # fewer rows than parameters: the full V holds the null directions (a small matrix)
         _, s, Vt = np.linalg.svd(scaled, full_matrices=True)
         s = np.concatenate([s, np.zeros(n - s.size)])
+    tol = max(C.shape) * np.finfo(float).eps * 10 if C.shape[0] else np.inf
+    return _report(s, Vt, zero, names, cond_limit, tol)
+
+
+def identifiability_from_information(M: np.ndarray, names: Sequence[str], *, cond_limit: float = 1e8,
+                                     rows: int | None = None) -> IdentifiabilityReport:
+    """:func:`identifiability` of a problem given by its information matrix ``M = A^T A``.
+
+    For problems whose Jacobian is not formed (nuisance unknowns eliminated, parameters shared by
+    the legs): the singular values of the column-scaled Jacobian are the square roots of the
+    eigenvalues of the scaled information. ``rows`` (the residual count) sets the rank tolerance.
+    """
+    M = 0.5 * (np.asarray(M, float) + np.asarray(M, float).T)
+    d = np.sqrt(np.clip(np.diag(M), 0.0, None))
+    zero = d == 0
+    d = np.where(zero, 1.0, d)
+    lam, V = np.linalg.eigh(M / np.outer(d, d))
+    order = np.argsort(-lam)
+    s = np.sqrt(np.clip(lam[order], 0.0, None))
+    # the eigenvalues carry rounding of order eps * lambda_max: s resolves to about sqrt(eps)
+    tol = max(np.sqrt(np.finfo(float).eps) * 10, (rows or len(d)) * np.finfo(float).eps * 10)
+    return _report(s, V[:, order].T, zero, names, cond_limit, tol)
+
+
+def _report(s: np.ndarray, Vt: np.ndarray, zero: np.ndarray, names: Sequence[str], cond_limit: float,
+            tol: float) -> IdentifiabilityReport:
+    """The report from the singular values and right singular vectors of the column-scaled matrix."""
+    n = len(names)
     smax = s[0] if s.size and s[0] > 0 else 1.0
     rel = s / smax
-    rank = int(np.sum(rel > max(C.shape) * np.finfo(float).eps * 10)) if C.shape[0] else 0
+    rank = int(np.sum(rel > tol))
     cond = float(smax / s[-1]) if s[-1] > 0 and rank == n else float("inf")
     weak = []
     for i in range(n):
@@ -181,6 +210,17 @@ class IdentificationResult:
     whitened : ndarray, shape (N, n_legs_sel)
         The residuals whitened by the stated noise (each pose's ``S^-1/2``): about standard
         normal when the noise model is right; the outlier test compares them with 4.
+    shared : tuple of str
+        Names of the shared parameters (sensor frame, target offsets, leg parameters declared
+        shared) identified with the legs: the last entries of ``x``, ``cov`` and ``std``.
+    gauge : dict or None
+        The gauge directions of the setup and the parameters held to fix them
+        (``{"held": [...], "directions": [...]}``).
+    poses : ndarray, shape (N, m) or empty
+        The estimated true poses of the rows, when they were unknowns (a measurement setup).
+    observation_residuals, observation_whitened : ndarray, shape (N, d) or empty
+        Residuals of the sensor's numbers (target positions or the pose in the sensor frame),
+        raw (m, rad) and whitened, when the poses were unknowns.
     """
 
     legs: tuple[str, ...]
@@ -206,10 +246,20 @@ class IdentificationResult:
     C: np.ndarray = field(repr=False, default_factory=lambda: np.empty((0, 0, 0)))
     fixed: tuple[str, ...] = ()
     whitened: np.ndarray = field(repr=False, default_factory=lambda: np.empty((0, 0)))
+    shared: tuple[str, ...] = ()
+    gauge: dict | None = None
+    poses: np.ndarray = field(repr=False, default_factory=lambda: np.empty((0, 0)))
+    observation_residuals: np.ndarray = field(repr=False, default_factory=lambda: np.empty((0, 0)))
+    observation_whitened: np.ndarray = field(repr=False, default_factory=lambda: np.empty((0, 0)))
+
+    @property
+    def leg_size(self) -> int:
+        """Number of parameters per leg in ``x`` (the shared ones come after every leg's)."""
+        return (len(self.x) - len(self.shared)) // len(self.legs)
 
     def leg_values(self, i: int) -> np.ndarray:
         """Identified parameters of the ``i``-th identified leg."""
-        n = len(self.x) // len(self.legs)
+        n = self.leg_size
         return self.x[i * n : (i + 1) * n]
 
 

@@ -31,6 +31,11 @@ class Measurements:
         Where they come from (``"simulation"``, a file name), for messages.
     lines : ndarray of int, shape (N,), optional
         Line numbers in the source file, for messages.
+    targets : ndarray, shape (N, n_targets, dim), optional
+        Measured target positions in the sensor frame (m), when the sensor gives positions
+        only; ``poses`` are then not measured (NaN).
+    frame : {"base", "sensor"}
+        The frame the poses are measured in (``"sensor"``: a measurement setup's sensor frame).
     """
 
     poses: np.ndarray
@@ -38,6 +43,8 @@ class Measurements:
     leg: np.ndarray
     source: str = "memory"
     lines: np.ndarray | None = field(default=None)
+    targets: np.ndarray | None = field(default=None)
+    frame: str = "base"
 
     def __post_init__(self):
         p = np.asarray(self.poses, float)
@@ -47,7 +54,16 @@ class Measurements:
             raise DataError(
                 f"{self.source}: inconsistent measurement shapes poses {p.shape}, joints {j.shape}, leg {g.shape}"
             )
-        for name, arr in (("pose", p), ("joint reading", j)):
+        checks = [("pose", p), ("joint reading", j)]
+        if self.targets is not None:
+            t = np.asarray(self.targets, float)
+            if t.ndim != 3 or t.shape[0] != p.shape[0]:
+                raise DataError(f"{self.source}: target positions must have shape (N, targets, dim), got {t.shape}")
+            object.__setattr__(self, "targets", t)
+            checks = [("target position", t), ("joint reading", j)]
+            if not (np.isnan(p).all() or np.isfinite(p).all()):
+                raise DataError(f"{self.source}: with target positions, the poses are either all measured or none")
+        for name, arr in checks:
             bad = np.argwhere(~np.isfinite(arr))
             if bad.size:
                 i = int(bad[0][0])
@@ -66,12 +82,18 @@ class Measurements:
             return np.arange(len(self))
         return np.flatnonzero((self.leg == leg) | (self.leg == COMMON))
 
+    @property
+    def observations(self) -> np.ndarray:
+        """What the sensor gave per row, shape ``(N, d)``: target positions (flattened) or the poses."""
+        return self.poses if self.targets is None else self.targets.reshape(len(self), -1)
+
     def subset(self, rows) -> Measurements:
         """The measurements at the given rows."""
         rows = np.asarray(rows, int)
         return Measurements(
             self.poses[rows], self.joints[rows], self.leg[rows], self.source,
             None if self.lines is None else self.lines[rows],
+            None if self.targets is None else self.targets[rows], self.frame,
         )
 
     @staticmethod
@@ -80,12 +102,15 @@ class Measurements:
         if not parts:
             raise DataError("no measurements to join")
         lines = None if any(p.lines is None for p in parts) else np.concatenate([p.lines for p in parts])
+        targets = None if any(p.targets is None for p in parts) else np.concatenate([p.targets for p in parts])
         return Measurements(
             np.vstack([p.poses for p in parts]),
             np.vstack([p.joints for p in parts]),
             np.concatenate([p.leg for p in parts]),
             parts[0].source,
             lines,
+            targets,
+            parts[0].frame,
         )
 
     def count(self, per_leg_reading: bool) -> int:
@@ -97,7 +122,7 @@ class Measurements:
             True when a leg's own pose counts one joint reading (divide and conquer without
             pooling); False when every joint reading counts.
         """
-        m = self.poses.shape[1]
+        m = self.observations.shape[1]
         n_legs = self.joints.shape[1]
         if per_leg_reading:
             own = self.leg >= 0

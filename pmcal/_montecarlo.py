@@ -20,6 +20,7 @@ from ._model import KinematicModel
 from ._parameters import ParameterSet
 from ._pipeline import COMPARED, CalibrationProtocol, Plan, SerialExecutor, _stream
 from ._progress import Progress
+from ._setup import MeasurementSetup
 from ._simulation import VirtualMechanism, disturbed_parameters
 from ._strategies import Strategy, get_strategy
 from ._types import NoiseModel
@@ -47,6 +48,12 @@ class StrategyStatistics:
     measured_poses : int
     rms_orientation_after : ndarray, shape (trials,) or empty
         Workspace RMS orientation error after calibration (rad), for poses with angles.
+    shared_errors, shared_reported_std : ndarray, shape (trials, n_shared)
+        Estimated minus real shared parameters (sensor frame, target offsets) and their
+        reported standard errors (empty without a measurement setup).
+    shared_crb_std : ndarray, shape (n_shared,)
+        Square root of their Cramér-Rao bound (first trial).
+    shared_names : tuple of str
     """
 
     strategy: str
@@ -57,6 +64,10 @@ class StrategyStatistics:
     converged: np.ndarray
     measured_poses: int
     rms_orientation_after: np.ndarray = field(default_factory=lambda: np.empty(0))
+    shared_errors: np.ndarray = field(default_factory=lambda: np.empty((0, 0)))
+    shared_reported_std: np.ndarray = field(default_factory=lambda: np.empty((0, 0)))
+    shared_crb_std: np.ndarray = field(default_factory=lambda: np.empty(0))
+    shared_names: tuple[str, ...] = ()
 
     @property
     def error_std(self) -> np.ndarray:
@@ -123,7 +134,8 @@ class MonteCarloResult:
                         "std_over_crb": float(st.error_std[k, j] / st.crb_std[k, j]),
                     })
                 legs.append({"leg": leg, "parameters": params})
-            entry = {"legs": legs, "converged": int(st.converged.sum()), "measured_poses": st.measured_poses}
+            entry = {"legs": legs, "converged": int(st.converged.sum()), "measured_poses": st.measured_poses,
+                     "shared": _shared_statistics(st)}
             if st.rms_after.size:
                 entry["rms_after"] = {"median": float(np.median(st.rms_after)),
                                       "p95": float(np.percentile(st.rms_after, 95)),
@@ -136,24 +148,40 @@ class MonteCarloResult:
         return out
 
 
-def _trial_measurements(model: KinematicModel, proto: CalibrationProtocol, plan: Plan, trials: list[int],
-                        truths: list[ParameterSet], cfg: dict) -> list[Measurements]:
+def _shared_statistics(st: StrategyStatistics) -> list[dict]:
+    """The shared parameters' error statistics (as the legs' parameters')."""
+    out = []
+    for i, name in enumerate(st.shared_names):
+        e, rep = st.shared_errors[:, i], st.shared_reported_std[:, i]
+        if not np.any(rep):  # held (gauge) or known: no spread
+            out.append({"name": name, "identified": False, "error_mean": float(e.mean())})
+            continue
+        std, pred = float(e.std(ddof=1)), float(np.median(rep))
+        out.append({"name": name, "identified": True, "error_median": float(np.median(e)),
+                    "error_mean": float(e.mean()), "bias_z": float(e.mean() / (std / np.sqrt(len(e)))),
+                    "error_std": std, "predicted_std": pred, "crb": float(st.shared_crb_std[i]),
+                    "std_over_predicted": std / pred, "std_over_crb": std / float(st.shared_crb_std[i])})
+    return out
+
+
+def _trial_measurements(proto: CalibrationProtocol, plan: Plan, trials: list[int], sims: list[VirtualMechanism],
+                        cfg: dict) -> list[Measurements]:
     """Every trial's measurements of a plan, drawn from the streams ``(seed, 6, trial, strategy, task)``.
 
-    With fixed real parameters the noise-free readings and reached poses are computed once and
-    only the noise is drawn per trial (the same numbers as simulating each trial on its own).
+    ``sims`` holds one virtual mechanism per trial, or a single one when the real parameters are
+    fixed: then the noise-free readings and reached poses are computed once and only the noise
+    is drawn per trial (the same numbers as simulating each trial on its own).
     """
-    seed, noise = cfg["seed"], cfg["noise"]
     stream = proto.strategy.stream
     parts: list[list[Measurements]] = [[] for _ in trials]
     for task in plan.tasks:
         poses = plan.designs[task.name][0]
         tags = np.full(poses.shape[0], task.tag)
-        seeds = [_stream(seed, 6, t, stream, *task.trial_key) for t in trials]
-        if cfg["real_sigma"]:
-            draws = [VirtualMechanism(model, tr, noise).measure(poses, tags, sd) for tr, sd in zip(truths, seeds)]
+        seeds = [_stream(cfg["seed"], 6, t, stream, *task.trial_key) for t in trials]
+        if len(sims) > 1:
+            draws = [sim.measure(poses, tags, sd) for sim, sd in zip(sims, seeds)]
         else:
-            draws = VirtualMechanism(model, truths[0], noise).measure_many(poses, tags, seeds)
+            draws = sims[0].measure_many(poses, tags, seeds)
         for i, m in enumerate(draws):
             parts[i].append(m)
     return [Measurements.concatenate(p) for p in parts]
@@ -174,21 +202,33 @@ def _chunk(model: KinematicModel, protocols: dict[str, CalibrationProtocol], pla
     T = len(trials)
     rows: list[dict] = [{} for _ in trials]
     for name, proto in protocols.items():
-        measured = _trial_measurements(model, proto, plans[name], trials, truths, cfg)
+        sims = [VirtualMechanism(model, tr, cfg["noise"], setup=proto.setup) for tr in
+                (truths if cfg["real_sigma"] else truths[:1])]
+        truths = [sim.real for sim in sims] if cfg["real_sigma"] else [sims[0].real] * T  # in the setup's gauge
+        measured = _trial_measurements(proto, plans[name], trials, sims, cfg)
         est, std, crb = np.empty((T, L, n)), np.empty((T, L, n)), np.empty((T, L, n))
+        ns = proto.shared.size
+        sh_est, sh_std, sh_crb = np.empty((T, ns)), np.empty((T, ns)), np.empty((T, ns))
         ok = np.ones(T, bool)
         for res in proto.identify_batch(measured).values():
             legs = list(res["legs"])
-            est[:, legs] = res["x"].reshape(T, len(legs), n)
-            std[:, legs] = res["std"].reshape(T, len(legs), n)
-            crb[:, legs] = np.sqrt(np.clip(np.einsum("tpp->tp", res["crb"]), 0.0, None)).reshape(T, len(legs), n)
+            p = len(legs) * n
+            crb_all = np.sqrt(np.clip(np.einsum("tpp->tp", res["crb"]), 0.0, None))
+            est[:, legs] = res["x"][:, :p].reshape(T, len(legs), n)
+            std[:, legs] = res["std"][:, :p].reshape(T, len(legs), n)
+            crb[:, legs] = crb_all[:, :p].reshape(T, len(legs), n)
+            if len(res["shared"]):
+                sh_est[:], sh_std[:], sh_crb[:] = res["x"][:, p:], res["std"][:, p:], crb_all[:, p:]
             ok &= res["success"]
         rms = rot = np.full(T, np.nan)
         if grid is not None:
             rms, rot = batch_positioning_rms(model, grid, est, truths)
+        real_shared = sims[0].shared_real if sims[0].shared_real is not None else np.empty(0)
         for i in range(T):
-            rows[i][name] = (est[i] - truths[i].array, std[i], crb[i], bool(ok[i]), float(rms[i]), float(rot[i]))
+            rows[i][name] = (est[i] - truths[i].array, std[i], crb[i], bool(ok[i]), float(rms[i]), float(rot[i]),
+                             sh_est[i] - real_shared, sh_std[i], sh_crb[i])
     return rows
+
 
 
 def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
@@ -197,7 +237,7 @@ def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
                 weighted: bool = False, pooled: bool = False, criterion: str = "O1", margin: float | None = None,
                 method: str | Estimator = "gauss-newton", evaluate: bool = True, n_grid: int = 400,
                 n_candidates: int = 2000, executor=None, chunk_size: int | None = None,
-                progress: bool = False) -> MonteCarloResult:
+                progress: bool = False, setup: MeasurementSetup | None = None) -> MonteCarloResult:
     """Run ``trials`` calibrations per strategy with fresh noise.
 
     Parameters
@@ -228,6 +268,10 @@ def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
         Trials per task (default 100), identified together; the same on every executor.
     progress : bool
         Draw a progress bar on standard error.
+    setup : MeasurementSetup, optional
+        What the sensor measures (default the full pose in the base frame); with shared
+        parameters, divide and conquer becomes its coupled variant and each trial's shared
+        parameters are recorded with the legs'.
 
     Returns
     -------
@@ -241,7 +285,8 @@ def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
         strategy = get_strategy(s)
         proto = CalibrationProtocol(model, strategy=strategy, poses_per_leg=poses_per_leg, criterion=criterion,
                                     pooled=pooled and strategy.pooled_variant is not None, weighted=weighted,
-                                    method=method, margin=margin, n_candidates=n_candidates, noise=noise, seed=seed)
+                                    method=method, margin=margin, n_candidates=n_candidates, noise=noise, seed=seed,
+                                    setup=setup)
         protocols[strategy.name] = proto
     plans = {name: proto.plan() for name, proto in protocols.items()}
     grid = proto.workspace.grid(n_grid) if evaluate else None
@@ -264,7 +309,9 @@ def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
         conv = np.array([r[s][3] for r in rows])
         rms = np.array([r[s][4] for r in rows]) if evaluate else np.empty(0)
         rot = np.array([r[s][5] for r in rows]) if evaluate and orientation_columns(model).size else np.empty(0)
-        out[s] = StrategyStatistics(s, err, std, rows[0][s][2], rms, conv, len(plans[s].poses), rot)
+        out[s] = StrategyStatistics(s, err, std, rows[0][s][2], rms, conv, len(plans[s].poses), rot,
+                                    np.stack([r[s][6] for r in rows]), np.stack([r[s][7] for r in rows]), rows[0][s][8],
+                                    protocols[s].shared.names)
     settings = {"poses_per_leg": poses_per_leg, "weighted": weighted, "pooled": pooled, "criterion": criterion,
                 "method": proto.method, "noise": {"pose": noise.pose, "joint": noise.joint}, "real_sigma": real_sigma,
                 "grid_points": 0 if grid is None else int(len(grid)), "batched": proto.estimator.batched,

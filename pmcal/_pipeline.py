@@ -20,13 +20,15 @@ the executor or the order in which independent tasks finish.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import dataclasses
+from collections.abc import Callable, Sequence
 from concurrent.futures import Future
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ._coupled import design_blocks, identify_coupled, structural_gauge
 from ._design import DesignResult, exchange_design, get_criterion, observability_indices
 from ._estimators import Estimator, get_estimator
 from ._evaluation import accuracy, prediction_matrix
@@ -34,6 +36,7 @@ from ._identify import IdentificationResult, identifiability, identify, identify
 from ._measurements import Measurements, MeasurementSource
 from ._model import KinematicModel
 from ._parameters import ParameterSet
+from ._setup import MeasurementSetup, shared_parameters
 from ._strategies import DesignTask, Strategy, Subproblem, get_strategy
 from ._types import NoiseModel
 from .exceptions import DataError, IdentifiabilityError, UnreachablePoseError
@@ -124,7 +127,7 @@ class LegOutcome:
     rows: np.ndarray | None = None
 
     def _slice(self, values: np.ndarray) -> np.ndarray:
-        n = values.size // len(self.identification.legs)
+        n = self.identification.leg_size
         return values[self.index * n : (self.index + 1) * n]
 
     @property
@@ -183,6 +186,17 @@ class CalibrationResult:
     outliers : list of dict
         Probable outliers (noise-whitened residual above 4), the largest first: ``leg``, ``row``,
         ``line`` (file line, or None), ``residual`` (joint units) and ``whitened``.
+    shared : list of dict
+        The shared parameters (sensor frame, target offsets, leg parameters declared shared):
+        ``name``, ``unit``, ``nominal``, ``real`` (simulation), ``estimated``, ``std``,
+        ``identified``.
+    gauge : dict or None
+        The setup's gauge directions and the parameters held to fix them.
+    setup : dict
+        The measurement setup (:meth:`pmcal.MeasurementSetup.describe`).
+    full_covariance : ndarray
+        Covariance of every leg parameter then every shared parameter (``covariance`` is its
+        legs block).
     """
 
     mechanism: str
@@ -202,6 +216,10 @@ class CalibrationResult:
     source: str = "simulation"
     covariance: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)), repr=False)
     outliers: list[dict[str, Any]] = field(default_factory=list)
+    shared: list[dict[str, Any]] = field(default_factory=list)
+    gauge: dict | None = None
+    setup: dict = field(default_factory=dict)
+    full_covariance: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)), repr=False)
 
     # -- the views of the file workflow's former report --------------------------------------
     @property
@@ -269,6 +287,9 @@ class CalibrationResult:
             "cost": self.cost,
             "options": dict(self.options),
             "outliers": [dict(o) for o in self.outliers],
+            "shared": [dict(s) for s in self.shared],
+            "gauge": self.gauge,
+            "setup": dict(self.setup),
         }
 
 
@@ -314,14 +335,22 @@ class CalibrationProtocol:
         Seed of every random draw.
     executor : concurrent.futures.Executor-like, optional
         Runs the tasks; default :class:`SerialExecutor`.
+    setup : MeasurementSetup, optional
+        What the sensor measures and in which frame (default: the full pose in the base frame).
+        A setup with shared parameters (an identified sensor frame, target offsets) needs a
+        strategy that couples the legs: divide and conquer becomes its coupled variant.
     """
 
     def __init__(self, model: KinematicModel, *, strategy: str | Strategy = "divide-and-conquer",
                  poses_per_leg: int = 18, criterion: str = "O1", pooled: bool = False, weighted: bool = False,
                  method: str | Estimator = "gauss-newton", margin: float | None = None, n_candidates: int = 2000,
                  n_starts: int = 4, n_grid: int = 2000, noise: NoiseModel | None = None, seed: int = 0,
-                 executor=None):
-        self.strategy = get_strategy(strategy, pooled=pooled)
+                 executor=None, setup: MeasurementSetup | None = None):
+        self.setup = setup or MeasurementSetup()
+        self.shared = shared_parameters(model, self.setup)
+        self.coupled = not self.setup.is_default or self.shared.size > 0
+        self.strategy = get_strategy(strategy, pooled=pooled, coupled=self.coupled)
+        self.gauge = structural_gauge(model, self.setup) if self.coupled else None
         get_criterion(criterion)
         n_free = int(model.free.sum())
         if int(poses_per_leg) < n_free:
@@ -371,8 +400,11 @@ class CalibrationProtocol:
         noise = self.noise
         pose = np.asarray(noise.pose, float)
         return {"strategy": self.strategy.name, "poses_per_leg": self.poses_per_leg, "criterion": self.criterion,
-                "pooled": self.pooled, "weighted": self.weighted, "method": self.method, "margin": self.margin,
-                "noise": {"pose": float(pose) if pose.ndim == 0 else pose.tolist(), "joint": float(noise.joint)}}
+                "pooled": self.pooled, "weighted": self.weighted or self.coupled, "method": self.method,
+                "margin": self.margin,
+                "noise": {"pose": float(pose) if pose.ndim == 0 else pose.tolist(), "joint": float(noise.joint)},
+                "measure": self.setup.measure, "sensor_frame": bool(self.setup.identify_sensor),
+                "targets": len(self.setup.targets) if self.setup.measure == "positions" else 0}
 
     # -- design ----------------------------------------------------------------------------------
     @property
@@ -404,12 +436,42 @@ class CalibrationProtocol:
         free = np.flatnonzero(np.tile(m.free, len(legs)))
         return W[np.ix_(free, free)]
 
-    def design_task(self, pool: np.ndarray, task: DesignTask) -> tuple[np.ndarray, DesignResult]:
-        """The poses of one design task, chosen from the pool, and the design's result."""
-        blocks = self._blocks(pool, task.legs)
+    def design_task(self, pool: np.ndarray, task: DesignTask,
+                    previous: Sequence[tuple[DesignTask, np.ndarray]] = ()) -> tuple[np.ndarray, DesignResult]:
+        """The poses of one design task, chosen from the pool, and the design's result.
+
+        With a measurement setup, a candidate's block is its information for the legs' and the
+        shared parameters once its unknown pose is eliminated (:func:`pmcal._coupled.design_blocks`),
+        and the ``previous`` designs (other legs' poses, designed first) enter as what is
+        already known of the shared parameters: the information they give the shared block
+        (their own legs' parameters eliminated), plus a vague prior that keeps the first legs'
+        designs regular. So each leg's poses are chosen for its own parameters *and* for what
+        the other legs leave undetermined of the shared ones.
+        """
+        prior = None
+        if self.coupled:
+            held = self.gauge.held if self.gauge is not None else ()
+            blocks, names = design_blocks(self.model, self.setup, pool, task.legs, held, self.noise)
+            prior = self._shared_prior(blocks, names, task, previous)
+            prediction = self._prediction_for(names)
+        else:
+            blocks = self._blocks(pool, task.legs)
+            prediction = self._prediction(task.legs)
         try:
-            res = exchange_design(blocks, task.n_poses, criterion=self.criterion, n_starts=self.n_starts,
-                                  seed=_stream(self.seed, 2, task.key), prediction=self._prediction(task.legs))
+            if prior is None:
+                res = exchange_design(blocks, task.n_poses, criterion=self.criterion, n_starts=self.n_starts,
+                                      seed=_stream(self.seed, 2, task.key), prediction=prediction)
+            else:  # the prior as one more block, always in the design
+                b = max(blocks.shape[1], prior.shape[0])
+                padded = np.zeros((blocks.shape[0] + 1, b, blocks.shape[2]))
+                padded[:-1, : blocks.shape[1]] = blocks
+                padded[-1, : prior.shape[0]] = prior
+                res = exchange_design(padded, task.n_poses + 1, criterion=self.criterion, n_starts=self.n_starts,
+                                      seed=_stream(self.seed, 2, task.key), prediction=prediction,
+                                      fixed=[blocks.shape[0]])
+                kept = res.indices[res.indices < blocks.shape[0]]
+                kept.flags.writeable = False
+                res = dataclasses.replace(res, indices=kept)
         except IdentifiabilityError as exc:
             m = self.model
             names = [f"{m.legs[k]}.{p}" for k in task.legs for p, f in zip(m.parameter_names, m.free) if f]
@@ -419,6 +481,50 @@ class CalibrationProtocol:
                 f"{m.name}, {where}: {exc}. Over the whole candidate pool: {report}", report=report
             ) from exc
         return pool[res.indices], res
+
+    def _shared_prior(self, blocks: np.ndarray, names: list[str], task: DesignTask,
+                      previous: Sequence[tuple[DesignTask, np.ndarray]]) -> np.ndarray | None:
+        """Rows ``R`` (``R^T R`` the prior information over the design's columns), or None without shared ones.
+
+        The shared block gets what the ``previous`` designs tell of it (their legs' parameters
+        eliminated by Schur complement) plus ``1e-6`` of the pool's average information per pose
+        times the poses designed: vague, but it keeps the design regular while the shared
+        parameters are not yet determined by the legs designed so far.
+        """
+        shared = [i for i, n in enumerate(names) if n in self.shared.names]
+        if not shared or len(task.legs) == self.model.n_legs:
+            return None
+        ns = len(shared)
+        info = np.zeros((ns, ns))
+        held = self.gauge.held if self.gauge is not None else ()
+        for other, poses in previous:
+            b, bn = design_blocks(self.model, self.setup, poses, other.legs, held, self.noise)
+            M = np.einsum("pri,prj->ij", b, b)
+            s_idx = [i for i, n in enumerate(bn) if n in self.shared.names]
+            o_idx = [i for i, n in enumerate(bn) if n not in self.shared.names]
+            M_oo, M_os, M_ss = M[np.ix_(o_idx, o_idx)], M[np.ix_(o_idx, s_idx)], M[np.ix_(s_idx, s_idx)]
+            info += M_ss - M_os.T @ np.linalg.solve(M_oo, M_os)
+        pool_avg = np.einsum("pri,prj->ij", blocks, blocks)[np.ix_(shared, shared)] / blocks.shape[0]
+        info += 1e-6 * task.n_poses * np.diag(np.diag(pool_avg))
+        rows = np.zeros((ns, len(names)))
+        rows[:, shared] = np.linalg.cholesky(0.5 * (info + info.T)).T
+        return rows
+
+    def _prediction_for(self, names: list[str]) -> np.ndarray | None:
+        """The I criterion's workspace error sensitivity over named design columns (zero for shared ones)."""
+        if not get_criterion(self.criterion).needs_prediction:
+            return None
+        m = self.model
+        grid = self.workspace.grid(min(self.n_grid, 500))
+        W_all = prediction_matrix(m, m.nominal, grid, None)
+        flat = [f"{leg}.{p}" for leg in m.legs for p in m.parameter_names]
+        idx = [flat.index(n) if n in flat else -1 for n in names]
+        W = np.zeros((len(names), len(names)))
+        for a, i in enumerate(idx):
+            for b, j in enumerate(idx):
+                if i >= 0 and j >= 0:
+                    W[a, b] = W_all[i, j]
+        return W
 
     def design_leg(self, pool: np.ndarray, k: int) -> tuple[np.ndarray, DesignResult]:
         """The ``poses_per_leg`` poses designed for leg ``k`` alone."""
@@ -433,7 +539,10 @@ class CalibrationProtocol:
         """Every design task of the strategy, run on one candidate pool."""
         pool = self.candidates()
         tasks = tuple(self.strategy.design_tasks(self.model, self.poses_per_leg))
-        designs = {t.name: self.design_task(pool, t) for t in tasks}
+        designs: dict[str, tuple[np.ndarray, DesignResult]] = {}
+        for i, t in enumerate(tasks):
+            previous = [(o, designs[o.name][0]) for o in tasks[:i]] if self.strategy.sequential_designs else []
+            designs[t.name] = self.design_task(pool, t, previous)
         poses = np.vstack([designs[t.name][0] for t in tasks])
         tags = np.concatenate([np.full(t.n_poses, t.tag) for t in tasks])
         return Plan(poses, tags, tasks, designs)
@@ -452,6 +561,9 @@ class CalibrationProtocol:
         """Solve one identification problem; file measurements get their file lines in errors."""
         rows, legs = sub.rows, list(sub.legs)
         try:
+            if self.coupled:
+                return identify_coupled(self.model, self.setup, measurements, rows, sub.reads, initial, self.estimator,
+                                        self.noise)
             return identify(self.model, legs, measurements.poses[rows], measurements.joints[np.ix_(rows, np.array(legs))],
                             initial.array[legs], method=self.estimator, noise=self.noise)
         except IdentifiabilityError as exc:
@@ -501,8 +613,12 @@ class CalibrationProtocol:
         def pool(node, task, results):
             return ex.submit(self.candidates)
 
+        order = list(tasks)
+
         def design(node, task, results):
-            return ex.submit(self.design_task, results["pool"], tasks[task])
+            earlier = order[: order.index(task)] if self.strategy.sequential_designs else []
+            previous = [(tasks[o], results[f"design:{o}"][0]) for o in earlier]
+            return ex.submit(self.design_task, results["pool"], tasks[task], previous)
 
         def measure(node, task, results):
             poses = results[f"design:{task}"][0]
@@ -520,7 +636,7 @@ class CalibrationProtocol:
             ident = results[f"identify:{task}"]
             values = base.array.copy()
             legs = [model.leg_index(leg) for leg in ident.legs]
-            values[legs] = ident.x.reshape(len(legs), -1)
+            values[legs] = ident.x[: len(legs) * ident.leg_size].reshape(len(legs), -1)
             return _done(ParameterSet(base.legs, base.names, values))
 
         def evaluate(node, task, results):
@@ -551,12 +667,13 @@ class CalibrationProtocol:
         """
         initial = initial or self.model.nominal
         real = real if real is not None else getattr(source, "real", None)
+        real_shared = getattr(source, "shared_real", None) if self.coupled else None
         g = self.graph()
         results = self._execute(g, self._handlers(g, source, real, initial, None))
         tasks = self.strategy.design_tasks(self.model, self.poses_per_leg)
         measured = Measurements.concatenate([results[f"measure:{t.name}"] for t in tasks])
         designed = {t.name: results[f"design:{t.name}"][0] for t in tasks}
-        return self._result(g, results, measured, real, initial, designed, seed=self.seed)
+        return self._result(g, results, measured, real, initial, designed, seed=self.seed, real_shared=real_shared)
 
     def calibrate(self, measurements: Measurements, *, initial: ParameterSet | None = None,
                   real: ParameterSet | None = None) -> CalibrationResult:
@@ -583,27 +700,37 @@ class CalibrationProtocol:
         results = self._execute(g, self._handlers(g, None, real, initial, measurements))
         return self._result(g, results, measurements, real, initial, None, seed=None)
 
-    def _result(self, g, results, measured: Measurements, real, initial, designed, *, seed) -> CalibrationResult:
+    def _result(self, g, results, measured: Measurements, real, initial, designed, *, seed,
+                real_shared: np.ndarray | None = None) -> CalibrationResult:
         model = self.model
         subs = self.strategy.subproblems(model, measured) if designed is None else None
         legs: list[LegOutcome] = []
         L, n = model.n_legs, model.n_params
-        cov = np.zeros((L * n, L * n))
+        ns = self.shared.size
+        full = np.zeros((L * n + ns, L * n + ns))
+        cov = full[: L * n, : L * n]
+        shared: list[dict[str, Any]] = []
         outliers: list[dict[str, Any]] = []
         shapes, rows_total = [], 0
         for name in self.strategy.subproblem_names(model):
             ident: IdentificationResult = results[f"identify:{name}"]
             idx = [model.leg_index(leg) for leg in ident.legs]
-            block = np.concatenate([np.arange(k * n, (k + 1) * n) for k in idx])
-            cov[np.ix_(block, block)] = ident.cov
+            block = np.concatenate([np.arange(k * n, (k + 1) * n) for k in idx] + [L * n + np.arange(len(ident.shared))])
+            full[np.ix_(block, block)] = ident.cov
             shapes.append([len(idx) * n, len(idx) * n])
             rows_total += int(ident.regressor_shape[0])
             rows = next(s.rows for s in subs if s.name == name) if subs is not None else None
             outliers.extend(self._outliers(measured, ident, rows))
             for i, k in enumerate(idx):
-                poses = designed[name] if designed is not None else measured.poses[rows]
-                obs = observability_indices(ident.C[:, i, :][:, model.free])
+                if designed is None:
+                    poses = measured.poses[rows]
+                else:  # a problem's own design, or (one problem for every leg) the leg's design
+                    poses = designed[name] if name in designed else designed[model.legs[k]]
+                C = ident.C[:, i, :][:, model.free]
+                obs = observability_indices(C[np.isfinite(C).all(axis=1)])
                 legs.append(LegOutcome(model.legs[k], poses, obs, ident, i, rows))
+            if ident.shared:
+                shared = self._shared_outcome(ident, real_shared)
         legs.sort(key=lambda lo: model.leg_index(lo.leg))
         outliers.sort(key=lambda o: -abs(o["whitened"]))
         numbers = self.strategy.measured_numbers(measured)
@@ -614,8 +741,24 @@ class CalibrationProtocol:
             mechanism=model.name, strategy=self.strategy.name, seed=seed, parameters=final, nominal=initial,
             real=real, legs=legs, measurements=measured, measured_numbers=numbers, accuracy=results["evaluate"],
             workspace=self.workspace.describe(), cost=cost, graph=g, options=self.options(),
-            source=measured.source, covariance=cov, outliers=outliers,
+            source=measured.source, covariance=np.array(cov), outliers=outliers, shared=shared,
+            gauge=None if self.gauge is None else self.gauge.as_dict(), setup=self.setup.describe(),
+            full_covariance=full,
         )
+
+    def _shared_outcome(self, ident: IdentificationResult, real_shared: np.ndarray | None) -> list[dict[str, Any]]:
+        """The shared parameters of an identification, JSON-ready."""
+        sh = self.shared
+        n0 = len(ident.x) - sh.size
+        out = []
+        for i, name in enumerate(sh.names):
+            entry: dict[str, Any] = {"name": name, "unit": sh.units[i], "nominal": float(sh.nominal[i])}
+            if real_shared is not None:
+                entry["real"] = float(real_shared[i])
+            entry.update({"estimated": float(ident.x[n0 + i]), "std": float(ident.std[n0 + i]),
+                          "identified": bool(sh.identified[i]) and name not in (self.gauge.held if self.gauge else ())})
+            out.append(entry)
+        return out
 
     def _outliers(self, measured: Measurements, ident: IdentificationResult, rows) -> list[dict[str, Any]]:
         """The rows whose noise-whitened residual exceeds 4, with their worst leg."""
@@ -635,20 +778,33 @@ class CalibrationProtocol:
 
         Every set must have the rows of the same plan (same tags, same order). Each
         identification problem of the strategy is solved for all sets together by the
-        estimator's batched path (:func:`pmcal.identify_batch`).
+        estimator's batched path (:func:`pmcal.identify_batch`). With a measurement setup (the
+        poses unknown, shared parameters), each set is solved on its own by the same estimator.
 
         Returns
         -------
         dict
-            Per problem name: the arrays of :func:`pmcal.identify_batch` and ``legs``.
+            Per problem name: the arrays of :func:`pmcal.identify_batch`, ``legs`` and
+            ``shared`` (the names of the shared parameters ending ``x``).
         """
         initial = initial or self.model.nominal
         out = {}
+        if self.coupled:
+            for sub in self.strategy.subproblems(self.model, measurements[0]):
+                results = [self._identify(m, sub, initial) for m in measurements]
+                cov = np.stack([r.cov for r in results])
+                out[sub.name] = {"x": np.stack([r.x for r in results]), "cov": cov, "crb": cov,
+                                 "std": np.stack([r.std for r in results]),
+                                 "iterations": np.array([r.iterations for r in results]),
+                                 "success": np.array([r.success for r in results]),
+                                 "status": np.array([r.status for r in results]), "legs": sub.legs,
+                                 "shared": results[0].shared}
+            return out
         P = np.stack([m.poses for m in measurements])
         Q = np.stack([m.joints for m in measurements])
         for sub in self.strategy.subproblems(self.model, measurements[0]):
             legs = list(sub.legs)
             res = identify_batch(self.model, legs, P[:, sub.rows], Q[:, sub.rows][:, :, legs], initial.array[legs],
                                  method=self.estimator, noise=self.noise)
-            out[sub.name] = {**res, "legs": sub.legs}
+            out[sub.name] = {**res, "legs": sub.legs, "shared": ()}
         return out

@@ -12,6 +12,7 @@ import numpy as np
 from ._measurements import Measurements
 from ._model import KinematicModel
 from ._parameters import ParameterSet
+from ._setup import MeasurementSetup, shared_parameters
 from ._types import NoiseModel
 from .exceptions import DataError
 
@@ -58,6 +59,12 @@ class VirtualMechanism:
         Measurement noise; default the plugin's.
     command : ParameterSet, optional
         The parameters the controller commands with (default the nominal ones).
+    setup : MeasurementSetup, optional
+        What the sensor measures: by default the platform frame's pose in the base frame. With
+        a sensor frame or targets, the rows hold what that sensor would see of the true pose
+        (the pose in the sensor frame, or the target positions), with Gaussian noise of the
+        stated standard deviations; the real sensor frame and target offsets are the setup's
+        ``real`` ones (:attr:`shared_real`).
 
     Notes
     -----
@@ -69,14 +76,39 @@ class VirtualMechanism:
     mechanism settles at the least-squares compromise pose, where every leg is taut, and each
     encoder reads that leg's real inverse kinematics there (not the command). For a
     non-redundant mechanism the two readings are the same.
+
+    With a measurement setup whose sensor frame or target offsets are identified, the base and
+    platform frames are defined by the gauge pmcal fixes (:func:`pmcal._coupled.structural_gauge`:
+    a few leg parameters held at their nominal values); the real mechanism is expressed in those
+    frames, so its held parameters take their nominal values.
     """
 
     def __init__(self, model: KinematicModel, real: ParameterSet | None = None,
-                 noise: NoiseModel | None = None, command: ParameterSet | None = None):
+                 noise: NoiseModel | None = None, command: ParameterSet | None = None,
+                 setup: MeasurementSetup | None = None):
         self.model = model
         self.real = real if real is not None else (model.default_real or model.nominal)
         self.noise = noise if noise is not None else model.spec.noise
         self.command = command if command is not None else model.nominal
+        self.setup = setup or MeasurementSetup()
+        self.shared_real: np.ndarray | None = None
+        if not self.setup.is_default:
+            from ._coupled import model_for_setup, structural_gauge
+
+            shared = shared_parameters(model, self.setup)
+            gauge = structural_gauge(model, self.setup)
+            values = self.real.array.copy()
+            real_shared = shared.real.copy()
+            for name in gauge.held:
+                if name in shared.names:
+                    real_shared[shared.names.index(name)] = shared.nominal[shared.names.index(name)]
+                else:
+                    leg, par = name.split(".", 1)
+                    k, j = model.leg_index(leg), model.parameter_names.index(par)
+                    values[k, j] = model.nominal.array[k, j]
+            self.real = ParameterSet(model.legs, model.parameter_names, values)
+            self.shared_real = real_shared
+            self._mm = model_for_setup(model, self.setup)
 
     def true_poses(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Joint readings at the designed poses and the poses the real mechanism reaches.
@@ -100,13 +132,41 @@ class VirtualMechanism:
         """
         poses = np.asarray(poses, float)
         q, true = self.true_poses(poses)
+        leg = np.asarray(leg, int)
+        if not self.setup.is_default:
+            return self._sensor_measurements(q, true, leg, seeds)
         sp = np.broadcast_to(np.asarray(self.noise.pose, float), (self.model.n_pose,))
         out = []
         for seed in seeds:
             rng = np.random.default_rng(as_seed_sequence(seed))
             noisy_r = true + rng.normal(size=true.shape) * sp
             noisy_q = q + rng.normal(size=q.shape) * float(self.noise.joint)
-            out.append(Measurements(noisy_r, noisy_q, np.asarray(leg, int), "simulation"))
+            out.append(Measurements(noisy_r, noisy_q, leg, "simulation"))
+        return out
+
+    def _sensor_measurements(self, q: np.ndarray, true: np.ndarray, leg: np.ndarray, seeds) -> list[Measurements]:
+        """What the setup's sensor sees of the true poses (and the encoders), one set per seed."""
+        from ._coupled import measurement_noise
+
+        shared = shared_parameters(self.model, self.setup)
+        assert self.shared_real is not None
+        conv = self._mm.convention
+        s = self.shared_real
+        sensor = s[shared.of("sensor")] if shared.of("sensor").size else np.zeros(len(conv.frame_names))
+        u = s[shared.of("target")].reshape(-1, conv.dim) if shared.of("target").size else np.zeros((0, conv.dim))
+        y, *_ = self._mm.evaluate(true, sensor, u)
+        sigma = measurement_noise(self.model, self.setup, self.noise, self._mm)
+        out = []
+        for seed in seeds:
+            rng = np.random.default_rng(as_seed_sequence(seed))
+            noisy_y = y + rng.normal(size=y.shape) * sigma
+            noisy_q = q + rng.normal(size=q.shape) * float(self.noise.joint)
+            if self.setup.measure == "positions":
+                targets = noisy_y.reshape(len(y), len(self.setup.targets), conv.dim)
+                poses = np.full(true.shape, np.nan)
+                out.append(Measurements(poses, noisy_q, leg, "simulation", targets=targets, frame="sensor"))
+            else:
+                out.append(Measurements(noisy_y, noisy_q, leg, "simulation", frame="sensor"))
         return out
 
 

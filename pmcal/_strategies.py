@@ -42,6 +42,8 @@ __all__ = [
     "Subproblem",
     "DivideAndConquer",
     "PooledDivideAndConquer",
+    "CoupledDivideAndConquer",
+    "PooledCoupledDivideAndConquer",
     "Traditional",
     "STRATEGIES",
     "get_strategy",
@@ -95,11 +97,15 @@ class Subproblem:
         The legs whose parameters are identified together, from their joint readings.
     rows : ndarray of int
         The measurement rows it uses.
+    reads : {"all", "own"}
+        Which joint readings a row contributes: every identified leg's, or (``"own"``) only
+        that of the leg the row was designed for (every leg's for a common row).
     """
 
     name: str
     legs: tuple[int, ...]
     rows: np.ndarray
+    reads: str = "all"
 
 
 class Strategy(ABC):
@@ -117,6 +123,13 @@ class Strategy(ABC):
     label: ClassVar[str] = ""
     #: The name of the variant that reads every encoder at every pose (``--pooled``), if any.
     pooled_variant: ClassVar[str | None] = None
+    #: The name of the variant that identifies parameters shared by the legs (a sensor frame,
+    #: target offsets), if the strategy cannot itself; ``None`` when it can.
+    coupled_variant: ClassVar[str | None] = None
+    #: Whether its identification problems take the shared parameters (one problem for every leg).
+    couples_legs: ClassVar[bool] = False
+    #: Whether each design task knows the earlier tasks' poses (the graph chains the designs).
+    sequential_designs: ClassVar[bool] = False
     #: Whether every encoder reading at every pose counts as measured (and is used).
     reads_every_encoder: ClassVar[bool] = True
     #: Whether poses designed for one leg are tagged with it (``leg`` column of the files).
@@ -163,6 +176,10 @@ class Strategy(ABC):
             g.add_node(f"design:{task.name}", kind="design", task=task.name)
             g.add_node(f"measure:{task.name}", kind="measure", task=task.name)
             nx.add_path(g, ["pool", f"design:{task.name}", f"measure:{task.name}"])
+        if self.sequential_designs:
+            names = [t.name for t in self.design_tasks(model, poses_per_leg)]
+            for a, b in zip(names, names[1:]):
+                g.add_edge(f"design:{a}", f"design:{b}")
         previous = None
         for name in self.subproblem_names(model):
             g.add_node(f"identify:{name}", kind="identify", task=name)
@@ -214,6 +231,7 @@ class DivideAndConquer(Strategy):
     label = "divide and conquer"
     description = "per-leg pose designs; each leg identified alone from its own poses (the paper)"
     pooled_variant = "pooled-divide-and-conquer"
+    coupled_variant: ClassVar[str | None] = "coupled-divide-and-conquer"
     reads_every_encoder = False
     rows_text = "its own and common ones"
 
@@ -230,6 +248,18 @@ class DivideAndConquer(Strategy):
         """Leg ``k``: its own and the common rows."""
         return [Subproblem(leg, (k,), self._rows(measurements, k)) for k, leg in enumerate(model.legs)]
 
+    def check_rows(self, model: KinematicModel, measurements: Measurements) -> None:
+        """Each leg needs as many of its rows (own and common) as free parameters."""
+        n = int(model.free.sum())
+        for k, leg in enumerate(model.legs):
+            count = len(self._rows(measurements, k))
+            if count < n:
+                raise DataError(
+                    f"{measurements.source}: leg {leg!r} has {count} pose(s) ({self.rows_text}) but {n} parameters to "
+                    f"identify {[p for p, f in zip(model.parameter_names, model.free) if f]}; measure at least {n} "
+                    "(two to three times as many is the rule of thumb)"
+                )
+
     def _rows(self, measurements: Measurements, k: int) -> np.ndarray:
         return measurements.rows_for(k, pooled=False)
 
@@ -241,11 +271,11 @@ class PooledDivideAndConquer(DivideAndConquer):
     every measured pose.
     """
 
-    pooled_variant = "pooled-divide-and-conquer"
-
     name = "pooled-divide-and-conquer"
     label = "pooled divide and conquer"
     description = "per-leg designs; each leg identified alone from every measured pose (all encoders read)"
+    pooled_variant = "pooled-divide-and-conquer"
+    coupled_variant = "pooled-coupled-divide-and-conquer"
     reads_every_encoder = True
     rows_text = "every row, pooled"
 
@@ -264,6 +294,7 @@ class Traditional(Strategy):
     label = "traditional"
     description = "common poses designed for the stacked identification matrix; all legs identified at once"
     per_leg_designs = False
+    couples_legs = True
 
     @property
     def stream(self) -> int:
@@ -280,9 +311,59 @@ class Traditional(Strategy):
         return [Subproblem("all", tuple(range(model.n_legs)), np.arange(len(measurements)))]
 
 
+class CoupledDivideAndConquer(DivideAndConquer):
+    """Divide and conquer with parameters shared by the legs: per-leg designs, one coupled solve.
+
+    With a sensor frame, target offsets or leg parameters declared shared, no leg can be
+    identified alone. The poses are designed per leg and each row uses its own leg's reading,
+    as in the paper, but every leg and the shared parameters are identified together: the
+    normal equations are arrow-shaped (one block per leg, one shared block) and solved by Schur
+    complements, so the legs' blocks stay independent and the cost grows linearly with the legs
+    (:mod:`pmcal._coupled`).
+    """
+
+    name = "coupled-divide-and-conquer"
+    label = "coupled divide and conquer"
+    description = "per-leg designs, each row its own leg's reading; legs and shared parameters in one Schur-coupled solve"
+    pooled_variant = "pooled-coupled-divide-and-conquer"
+    coupled_variant: ClassVar[str | None] = None
+    couples_legs = True
+    sequential_designs = True
+    #: Which readings a row uses (:class:`Subproblem` ``reads``).
+    reads: ClassVar[str] = "own"
+
+    def inputs(self, model: KinematicModel, subproblem: str) -> list[str]:
+        """Every leg's measurements."""
+        return list(model.legs)
+
+    def subproblem_names(self, model: KinematicModel) -> list[str]:
+        """One problem: ``all``."""
+        return ["all"]
+
+    def subproblems(self, model: KinematicModel, measurements: Measurements) -> list[Subproblem]:
+        """Every leg and every row, in one problem."""
+        return [Subproblem("all", tuple(range(model.n_legs)), np.arange(len(measurements)), self.reads)]
+
+
+class PooledCoupledDivideAndConquer(CoupledDivideAndConquer):
+    """Coupled divide and conquer where every row uses every encoder's reading."""
+
+    name = "pooled-coupled-divide-and-conquer"
+    label = "pooled coupled divide and conquer"
+    description = "per-leg designs, every encoder read at each row; legs and shared parameters in one solve"
+    pooled_variant = "pooled-coupled-divide-and-conquer"
+    reads_every_encoder = True
+    rows_text = "every row, pooled"
+    reads = "all"
+
+    def _rows(self, measurements: Measurements, k: int) -> np.ndarray:
+        return measurements.rows_for(k, pooled=True)
+
+
 #: The strategies, by name.
 STRATEGIES: ExtensionTable[Strategy] = ExtensionTable("strategy", "strategy", Strategy)
-for _cls in (DivideAndConquer, Traditional, PooledDivideAndConquer):
+for _cls in (DivideAndConquer, Traditional, PooledDivideAndConquer, CoupledDivideAndConquer,
+             PooledCoupledDivideAndConquer):
     STRATEGIES.register(_cls())
 
 
@@ -297,20 +378,33 @@ def register_strategy(strategy: Strategy) -> Strategy:
     return STRATEGIES.register(strategy)
 
 
-def get_strategy(strategy: str | Strategy, *, pooled: bool = False) -> Strategy:
-    """The strategy for a name (or ``strategy`` itself); ``pooled`` selects the pooled variant.
+def get_strategy(strategy: str | Strategy, *, pooled: bool = False, coupled: bool = False) -> Strategy:
+    """The strategy for a name (or ``strategy`` itself), or its pooled or coupled variant.
+
+    Parameters
+    ----------
+    strategy : str or Strategy
+    pooled : bool
+        Its variant that reads every encoder at every pose.
+    coupled : bool
+        Its variant that identifies parameters shared by the legs (a sensor frame, target
+        offsets): the strategy itself when it already does.
 
     Raises
     ------
     DataError
-        Naming an unknown strategy (listing the known ones), or ``pooled`` with a strategy that
-        has no pooled variant.
+        Naming an unknown strategy (listing the known ones), or a variant the strategy lacks.
     """
     s = strategy if isinstance(strategy, Strategy) else STRATEGIES.lookup(strategy)
     if pooled:
         if s.pooled_variant is None:
             raise DataError(f"the {s.name!r} strategy has no pooled variant (pooling is an option of divide and conquer)")
         s = STRATEGIES.lookup(s.pooled_variant)
+    if coupled and not s.couples_legs:
+        if s.coupled_variant is None:
+            raise DataError(f"the {s.name!r} strategy cannot identify parameters shared by the legs (a sensor frame, "
+                            "target offsets); choose a coupled one, e.g. coupled-divide-and-conquer or traditional")
+        s = STRATEGIES.lookup(s.coupled_variant)
     return s
 
 

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 import sympy
 
 if TYPE_CHECKING:  # pragma: no cover
+    from ._setup import MeasurementSetup
     from ._workspace import Workspace
 
 __all__ = [
@@ -79,9 +80,14 @@ class Parameter(_Symbolic):
         A known per-leg constant rather than an unknown (a leg's angle around the base): held at
         its nominal value in identification and design. Users can change the set with
         :meth:`pmcal.KinematicModel.with_fixed` or ``--fix``.
+    shared : bool
+        One value for every leg (a gain common to all encoders, one drum radius): identified
+        once, from every leg's measurements, with the other shared parameters. Every leg must
+        give it the same nominal (and real) value.
     """
 
     fixed: bool = False
+    shared: bool = False
 
 
 @dataclass(frozen=True)
@@ -245,6 +251,15 @@ class MechanismSpec:
         arc lengths at this radius. Without it the units are mixed as they are.
     extras : Mapping[str, Any]
         Anything else a plugin wants ``pmcal info`` to show.
+    setup : MeasurementSetup, optional
+        The plugin's default measurement setup: where the sensor typically stands (its frame's
+        pose, nominal and real for simulation) and the targets the platform carries. Users pick
+        from it (``--measure positions``, ``--targets N``, ``--sensor-frame``); without it, the
+        full pose is measured in the base frame.
+    pose_convention : str, optional
+        How the pose coordinates parametrise a rigid motion (``"planar-point"``, ``"planar"``,
+        ``"spatial-point"``, ``"spatial-rpy"``; see :mod:`pmcal._frames`); default: inferred
+        from the coordinates' units and ``spatial``.
     """
 
     name: str
@@ -263,6 +278,8 @@ class MechanismSpec:
     idle_freedoms: int = 0
     characteristic_length: float | None = None
     extras: Mapping[str, Any] = field(default_factory=dict)
+    setup: MeasurementSetup | None = None
+    pose_convention: str | None = None
 
     @property
     def leg_names(self) -> tuple[str, ...]:

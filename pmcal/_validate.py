@@ -94,6 +94,14 @@ def validate_spec(spec: MechanismSpec, plugin: str = "<unknown>") -> None:
                     ) from None
                 if not math.isfinite(v):
                     raise SpecError(f"{where}, leg {data.name!r}: {label} value of {p!r} is not finite: {v}")
+    for par in leg.parameters:
+        if not getattr(par, "shared", False):
+            continue
+        for label in ("nominal", "real"):
+            given = {float(m[par.name]) for d in spec.legs if (m := getattr(d, label)) is not None}
+            if len(given) > 1:
+                raise SpecError(f"{where}: parameter {par.name!r} is shared by every leg, but the legs give it "
+                                f"different {label} values {sorted(given)}")
     if spec.home is not None and len(spec.home) != len(pose):
         raise SpecError(f"{where}: home pose has {len(spec.home)} values, the pose has {len(pose)} coordinates")
     if not callable(spec.workspace):

@@ -215,6 +215,21 @@ LENGTH_LIMITS = (L0 - STROKE / 2, L0 + STROKE / 2)
 #: orientation 1e-4 rad (6-DOF probe), leg-length reading 1e-6 m (linear encoder).
 NOISE = NoiseModel(pose=(1e-5, 1e-5, 1e-5, 1e-4, 1e-4, 1e-4), joint=1e-6)
 
+#: The default bench: a laser tracker 1.7 m from the base axis, 0.9 m up, turned 20 deg about z
+#: and tilted (its frame's pose in the base frame, m and rad, R = Rz(c) Ry(b) Rx(a)), seeing three
+#: reflectors on the platform, 0.25 m from its centre, 0.03 m above the joint plane, 120 deg apart
+#: (platform frame, m). The "real" values (for simulation) differ by a few mm and mrad.
+SETUP = pmcal.MeasurementSetup(
+    sensor=pmcal.SensorFrame(pose=(1.2, -1.2, 0.9, 0.05, -0.1, 0.349),
+                             real=(1.2031, -1.1978, 0.9012, 0.0512, -0.0987, 0.3473)),
+    targets=tuple(
+        pmcal.Target(f"t{i + 1}", (float(0.25 * np.cos(t)), float(0.25 * np.sin(t)), 0.03),
+                     real=(float(0.25 * np.cos(t)) + d[0], float(0.25 * np.sin(t)) + d[1], 0.03 + d[2]))
+        for i, (t, d) in enumerate(zip(np.deg2rad([0.0, 120.0, 240.0]),
+                                       [(3e-4, -2e-4, 1e-4), (-1e-4, 4e-4, -3e-4), (2e-4, 1e-4, 2e-4)]))
+    ),
+)
+
 
 def workspace(context: pmcal.WorkspaceContext) -> GoughWorkspace:
     """The usable workspace for the nominal parameters: the pose box filtered (module docstring).
@@ -297,6 +312,7 @@ def make_spec(gain: bool = False) -> MechanismSpec:
         spatial=True,
         idle_freedoms=0,
         characteristic_length=R_PLATFORM,
+        setup=SETUP,
         extras={
             "orientation": (
                 "R = Rz(c) Ry(b) Rx(a): roll a, pitch b, yaw c (rad) about the fixed base axes; "

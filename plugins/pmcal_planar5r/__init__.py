@@ -123,6 +123,9 @@ SPEC = MechanismSpec(
     spatial=False,
     idle_freedoms=1,
     extras={"reference": "Durango et al. 2010, Eq. 9, Eq. 11, Table 2"},
+    # a planar sensor (a camera or a tracker) 1.6 m from the base centre, turned 20 deg; its true
+    # frame (for simulation) is off by a few mm and mrad
+    setup=pmcal.MeasurementSetup(sensor=pmcal.SensorFrame(pose=(1.5, -0.5, 0.349), real=(1.5032, -0.4978, 0.3517))),
 )
 
 
