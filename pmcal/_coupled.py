@@ -416,8 +416,11 @@ def find_gauge(lin: CoupledLinearization, candidates: np.ndarray) -> Gauge:
 
     The directions are the null space of the column-scaled reduced information over the
     ``candidates`` (free parameters before any gauge is held); the parameters held are taken
-    greedily in their order (leg 1's parameters first, the shared ones last) wherever one
-    removes a direction the earlier choices leave.
+    greedily wherever one removes a direction the earlier choices leave, in this order of
+    preference: leg lengths and positions (unit ``m``) leg after leg, then the legs' other
+    parameters, the shared ones last. For a planar 5R that holds leg 1's base joint and leg 2's
+    ``Ay`` (the x axis through both base joints, as a drawing defines the base frame) rather than
+    an encoder offset, which would tie the frame's orientation to encoder readings.
     """
     pr = lin.problem
     H = lin.information()
@@ -434,7 +437,15 @@ def find_gauge(lin: CoupledLinearization, candidates: np.ndarray) -> Gauge:
     directions = tuple(_gauge_text(null[:, i] / d * np.max(d), names) for i in range(null.shape[1]))
     held: list[int] = []
     basis = np.zeros((0, null.shape[1]))
-    for i in range(len(idx)):
+    units = {p.name: p.unit for p in pr.model.spec.leg.parameters}
+
+    def preference(i: int) -> tuple[int, int]:
+        name = names[i]
+        if name in pr.shared.names:
+            return (2, i)
+        return (0 if units.get(name.split(".", 1)[1]) == "m" else 1, i)
+
+    for i in sorted(range(len(idx)), key=preference):
         row = null[i]
         rest = row - basis.T @ (basis @ row) if basis.size else row
         if np.linalg.norm(rest) > 0.1:
@@ -442,6 +453,7 @@ def find_gauge(lin: CoupledLinearization, candidates: np.ndarray) -> Gauge:
             basis = np.vstack([basis, rest / np.linalg.norm(rest)])
             if len(held) == null.shape[1]:
                 break
+    held.sort()
     return Gauge(tuple(names[i] for i in held), directions)
 
 
@@ -623,7 +635,8 @@ def design_blocks(model, setup: MeasurementSetup, pool: np.ndarray, legs: tuple[
     columns (the pose is unknown) leaves the block ``(I - B (B^T B)^-1 B^T) A`` whose Gram
     matrix is the candidate's contribution to the reduced information. The columns are the
     legs' free parameters, then the identified shared ones. Returns the blocks
-    ``(P, d + len(legs), p)`` and the names of their ``p`` columns.
+    ``(P, d + len(legs) - m, p)`` (as many rows as the projected block's rank, with the same
+    Gram matrix) and the names of their ``p`` columns.
     """
     shared = shared_parameters(model, setup)
     mm = model_for_setup(model, setup)
@@ -648,4 +661,7 @@ def design_blocks(model, setup: MeasurementSetup, pool: np.ndarray, legs: tuple[
     Bk = B[:, rows, :]
     BtB = np.einsum("prm,prn->pmn", Bk, Bk)
     proj = A - Bk @ np.linalg.solve(BtB, np.einsum("prm,prq->pmq", Bk, A))
-    return proj, names
+    # the projection removes m dimensions: keep the block's rank, len(rows) - m rows with the same Gram matrix
+    rank = max(len(rows) - model.n_pose, 0)
+    _, s, Vt = np.linalg.svd(proj, full_matrices=False)
+    return s[:, :rank, None] * Vt[:, :rank, :], names

@@ -6,9 +6,16 @@ mechanism and the units), one header row, then one row per pose. Columns, in any
 ``leg``
     Optional. The leg whose experiment the pose belongs to; empty when every leg uses the pose.
 one column per pose coordinate
-    Named as the mechanism names them (``x``, ``y``), in the coordinate's SI unit.
+    Named as the mechanism names them (``x``, ``y``), in the coordinate's SI unit: the measured
+    pose, in the base frame, or in the sensor frame when the header's ``# setup:`` line says so.
+``<target>_x``, ``<target>_y`` (, ``<target>_z``)
+    Instead of the pose, when the sensor measures target positions only: each target's
+    position in the sensor frame (m), targets ``t1``, ``t2``... in order.
 ``q<leg>``
     One per leg: that leg's joint reading (``q1``, ``q2``), in the joint's SI unit.
+
+A ``# setup: measure=positions; targets=t1,t2,t3; sensor_frame=identified`` comment line
+records the measurement setup (``sensor_frame`` is ``base``, ``known`` or ``identified``).
 
 Parameter files are JSON (``"format": "pmcal-parameters"``). Floats are written with
 ``repr`` precision, so a round trip is exact to the bit. Every writer is atomic: the text is
@@ -25,9 +32,9 @@ import json
 import math
 import os
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -36,6 +43,9 @@ from ._model import KinematicModel
 from ._parameters import ParameterSet
 from .exceptions import MeasurementFileError, ParameterFileError, PmcalError
 
+if TYPE_CHECKING:  # pragma: no cover
+    from ._setup import MeasurementSetup
+
 __all__ = [
     "LEG_COLUMN",
     "PARAMETER_FORMAT",
@@ -43,15 +53,17 @@ __all__ = [
     "measurement_columns",
     "write_measurements",
     "read_measurements",
+    "read_setup_header",
     "write_plan",
     "write_parameters",
     "read_parameters",
+    "read_shared",
 ]
 
 LEG_COLUMN = "leg"
 PARAMETER_FORMAT = "pmcal-parameters"
 PARAMETER_FORMAT_VERSION = 1
-_RESERVED = ("format", "version", "mechanism", "plugin_version", "units", "legs", "covariance")
+_RESERVED = ("format", "version", "mechanism", "plugin_version", "units", "legs", "covariance", "shared")
 
 
 # -- helpers ---------------------------------------------------------------------------------
@@ -101,9 +113,22 @@ def _joint_column(leg: str) -> str:
     return f"q{leg}"
 
 
-def measurement_columns(model: KinematicModel) -> list[str]:
-    """The columns of a measurement or plan file: ``leg``, the pose coordinates, ``q<leg>``."""
-    return [LEG_COLUMN, *model.pose_names, *(_joint_column(leg) for leg in model.legs)]
+def measurement_columns(model: KinematicModel, targets: int | Sequence[str] = 0) -> list[str]:
+    """The columns of a measurement or plan file: ``leg``, the pose coordinates (or target positions), ``q<leg>``.
+
+    Parameters
+    ----------
+    model : KinematicModel
+    targets : int or sequence of str
+        Targets measured by position instead of the pose: how many (named ``t1``, ``t2``...)
+        or their names; their columns are ``<name>_x``, ``<name>_y`` (and ``<name>_z`` in space).
+    """
+    joints = [_joint_column(leg) for leg in model.legs]
+    if not targets:
+        return [LEG_COLUMN, *model.pose_names, *joints]
+    names = [f"t{i + 1}" for i in range(targets)] if isinstance(targets, int) else list(targets)
+    axes = "xyz"[: 3 if model.spec.spatial else 2]
+    return [LEG_COLUMN, *(f"{t}_{a}" for t in names for a in axes), *joints]
 
 
 def _units_comment(model: KinematicModel) -> str:
@@ -113,7 +138,43 @@ def _units_comment(model: KinematicModel) -> str:
     return f"SI units: {pose}; joint readings {joints}"
 
 
-def _csv_text(model: KinematicModel, kind: str, poses, joints, legs, comment: str | None) -> str:
+def _setup_comment(measurements: Measurements | None, setup: MeasurementSetup | None) -> str | None:
+    """The ``setup:`` header line, or None for the paper's setup (the pose in the base frame)."""
+    if setup is None or setup.is_default:
+        return None
+    frame = "base" if setup.sensor is None else ("identified" if setup.identify_sensor else "known")
+    parts = [f"measure={setup.measure}"]
+    if setup.measure == "positions":
+        parts.append("targets=" + ",".join(t.name for t in setup.targets))
+    parts.append(f"sensor_frame={frame}")
+    return "setup: " + "; ".join(parts)
+
+
+def read_setup_header(path: str | os.PathLike) -> dict[str, str]:
+    """The ``# setup:`` line of a measurement file as ``{key: value}`` (empty when there is none).
+
+    Nothing is evaluated: the line is split at ``;`` and ``=``.
+    """
+    text = _read_text(path, MeasurementFileError)
+    for raw in text.splitlines():
+        s = raw.strip()
+        if not s.startswith("#"):
+            if s:
+                break
+            continue
+        body = s[1:].strip()
+        if body.lower().startswith("setup:"):
+            out = {}
+            for item in body.split(":", 1)[1].split(";"):
+                if "=" in item:
+                    key, value = item.split("=", 1)
+                    out[key.strip()] = value.strip()
+            return out
+    return {}
+
+
+def _csv_text(model: KinematicModel, kind: str, poses, joints, legs, comment: str | None,
+              targets: np.ndarray | None = None, setup: MeasurementSetup | None = None) -> str:
     poses = np.asarray(poses, float)
     joints = np.asarray(joints, float)
     legs = np.asarray(legs, int).reshape(-1)
@@ -123,7 +184,8 @@ def _csv_text(model: KinematicModel, kind: str, poses, joints, legs, comment: st
             f"{kind}: inconsistent shapes poses {poses.shape}, joints {joints.shape}, leg {legs.shape}; "
             f"expected (N, {model.n_pose}), (N, {model.n_legs}), (N,)"
         )
-    for name, arr in (("pose", poses), ("joint", joints)):
+    observed = poses if targets is None else np.asarray(targets, float).reshape(N, -1)
+    for name, arr in (("pose" if targets is None else "target position", observed), ("joint", joints)):
         if not np.isfinite(arr).all():
             i = int(np.argwhere(~np.isfinite(arr))[0][0])
             raise MeasurementFileError(f"{kind}: row {i}: {name} value is not finite; refusing to write it")
@@ -134,16 +196,26 @@ def _csv_text(model: KinematicModel, kind: str, poses, joints, legs, comment: st
     buf.write(f"# pmcal {kind} file\n")
     buf.write(f"# mechanism: {model.name}\n")
     buf.write(f"# {_units_comment(model)}\n")
+    setup_line = _setup_comment(None, setup)
+    if setup_line:
+        buf.write(f"# {setup_line}\n")
+        if targets is not None:
+            buf.write("# target columns: positions in the sensor frame (m)\n")
+        elif setup is not None and setup.sensor is not None:
+            buf.write("# pose columns: the platform frame's pose in the sensor frame (m, rad)\n")
     buf.write("# leg: the leg whose experiment the pose belongs to; empty = every leg uses the pose\n")
     if comment:
         for line in str(comment).splitlines():
             buf.write(f"# {line}\n")
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(measurement_columns(model))
+    columns: int | list[str] = 0
+    if targets is not None:
+        columns = [t.name for t in setup.targets] if setup is not None else int(np.shape(targets)[1])
+    w.writerow(measurement_columns(model, columns))
     for i in range(N):
         w.writerow([
             "" if legs[i] == COMMON else model.legs[legs[i]],
-            *(repr(float(v)) for v in poses[i]),
+            *(repr(float(v)) for v in observed[i]),
             *(repr(float(v)) for v in joints[i]),
         ])
     return buf.getvalue()
@@ -151,7 +223,7 @@ def _csv_text(model: KinematicModel, kind: str, poses, joints, legs, comment: st
 
 # -- measurements ----------------------------------------------------------------------------
 def write_measurements(path: str | os.PathLike, model: KinematicModel, measurements: Measurements, *,
-                       comment: str | None = None) -> None:
+                       comment: str | None = None, setup: MeasurementSetup | None = None) -> None:
     """Write measurements to a CSV file (atomically, bit-exact floats).
 
     Parameters
@@ -162,13 +234,17 @@ def write_measurements(path: str | os.PathLike, model: KinematicModel, measureme
     measurements : Measurements
     comment : str, optional
         Extra comment lines written after the header comment.
+    setup : MeasurementSetup, optional
+        The measurement setup, recorded in a ``# setup:`` line (target positions are written
+        instead of the poses when the measurements hold them).
 
     Raises
     ------
     MeasurementFileError
         When the measurements do not fit the mechanism or the file cannot be written.
     """
-    text = _csv_text(model, "measurements", measurements.poses, measurements.joints, measurements.leg, comment)
+    text = _csv_text(model, "measurements", measurements.poses, measurements.joints, measurements.leg, comment,
+                     targets=measurements.targets, setup=setup)
     _atomic_write(path, text, MeasurementFileError)
 
 
@@ -197,7 +273,7 @@ def write_plan(path: str | os.PathLike, model: KinematicModel, poses, legs, comm
     _atomic_write(path, text, MeasurementFileError)
 
 
-def read_measurements(path: str | os.PathLike, model: KinematicModel) -> Measurements:
+def read_measurements(path: str | os.PathLike, model: KinematicModel) -> Measurements:  # noqa: C901
     """Read a measurement (or filled-in plan) CSV file.
 
     Parameters
@@ -209,7 +285,9 @@ def read_measurements(path: str | os.PathLike, model: KinematicModel) -> Measure
     Returns
     -------
     Measurements
-        ``source`` is the file name and ``lines`` the 1-based physical line of every row.
+        ``source`` is the file name and ``lines`` the 1-based physical line of every row. A
+        file of target positions (columns ``t1_x``...) gives ``targets`` (sensor frame) and NaN
+        poses; a ``# setup:`` line naming a sensor frame marks the poses as in the sensor frame.
 
     Raises
     ------
@@ -225,7 +303,10 @@ def read_measurements(path: str | os.PathLike, model: KinematicModel) -> Measure
     header: list[str] | None = None
     index: dict[str, int] = {}
     header_line = 0
-    poses, joints, legs, lines = [], [], [], []
+    poses, joints, legs, lines, targets = [], [], [], [], []
+    target_names: list[str] = []
+    axes = "xyz"[: 3 if model.spec.spatial else 2]
+    in_sensor_frame = False
     for lineno, raw in enumerate(text.splitlines(), start=1):
         stripped = raw.strip()
         if not stripped:
@@ -238,6 +319,8 @@ def read_measurements(path: str | os.PathLike, model: KinematicModel) -> Measure
                     raise MeasurementFileError(
                         f"{src}, line {lineno}: the file is for mechanism {named!r}, not {model.name!r}"
                     )
+            if header is None and body.lower().startswith("setup:"):
+                in_sensor_frame = "sensor_frame=base" not in body.replace(" ", "") and "sensor_frame=" in body
             continue
         try:
             cells = next(csv.reader([raw]))
@@ -246,6 +329,15 @@ def read_measurements(path: str | os.PathLike, model: KinematicModel) -> Measure
         cells = [c.strip() for c in cells]
         if header is None:
             header, header_line = cells, lineno
+            known = set(expected)
+            for name in cells:  # target position columns instead of the pose: <target>_x, _y (, _z)
+                if name not in known and "_" in name and name.rsplit("_", 1)[1] in axes:
+                    t = name.rsplit("_", 1)[0]
+                    if t and t not in target_names:
+                        target_names.append(t)
+            if target_names:
+                expected = measurement_columns(model, target_names)
+                required = expected[1:]
             for col, name in enumerate(cells, start=1):
                 if name in index:
                     raise MeasurementFileError(
@@ -294,7 +386,11 @@ def read_measurements(path: str | os.PathLike, model: KinematicModel) -> Measure
                 raise MeasurementFileError(f"{where}: {cell!r} is not a finite number")
             return value
 
-        poses.append([number(c) for c in model.pose_names])
+        if target_names:
+            targets.append([[number(f"{t}_{a}") for a in axes] for t in target_names])
+            poses.append([math.nan] * model.n_pose)
+        else:
+            poses.append([number(c) for c in model.pose_names])
         joints.append([number(_joint_column(leg)) for leg in model.legs])
         legs.append(k)
         lines.append(lineno)
@@ -303,7 +399,8 @@ def read_measurements(path: str | os.PathLike, model: KinematicModel) -> Measure
     if not poses:
         raise MeasurementFileError(f"{src}, line {header_line}: no data rows after the header")
     return Measurements(
-        np.array(poses, float), np.array(joints, float), np.array(legs, int), src, np.array(lines, int)
+        np.array(poses, float), np.array(joints, float), np.array(legs, int), src, np.array(lines, int),
+        np.array(targets, float) if target_names else None, "sensor" if in_sensor_frame else "base",
     )
 
 
@@ -313,7 +410,8 @@ def _flat_names(model: KinematicModel) -> list[str]:
 
 
 def write_parameters(path: str | os.PathLike, model: KinematicModel, params: ParameterSet, *,
-                     covariance=None, std=None, extra: Mapping[str, Any] | None = None) -> None:
+                     covariance=None, std=None, extra: Mapping[str, Any] | None = None,
+                     shared: Sequence[Mapping[str, Any]] = ()) -> None:
     """Write a parameter file (JSON, SI units), atomically.
 
     Parameters
@@ -329,6 +427,11 @@ def write_parameters(path: str | os.PathLike, model: KinematicModel, params: Par
     extra : mapping, optional
         More JSON-ready top-level entries (e.g. ``{"report": ...}``); may not replace the
         format's own keys.
+    shared : sequence of mapping, optional
+        The shared parameters (sensor frame, target offsets...), each with ``name``, ``unit``,
+        ``estimated`` (or ``value``) and ``std``; written as the list ``shared`` of ``{name,
+        value, unit, std}``. ``covariance`` may then cover them too (legs first, then shared,
+        in this order).
 
     Raises
     ------
@@ -336,6 +439,7 @@ def write_parameters(path: str | os.PathLike, model: KinematicModel, params: Par
         On mismatching shapes, non-finite values, reserved extra keys or a write failure.
     """
     L, n = model.n_legs, model.n_params
+    ns = len(shared)
     if params.legs != model.legs or params.names != model.parameter_names:
         raise ParameterFileError(
             f"{path}: parameter set for legs {list(params.legs)} / parameters {list(params.names)} "
@@ -344,12 +448,13 @@ def write_parameters(path: str | os.PathLike, model: KinematicModel, params: Par
     cov = None
     if covariance is not None:
         cov = np.asarray(covariance, float)
-        if cov.shape != (L * n, L * n):
-            raise ParameterFileError(f"{path}: covariance has shape {cov.shape}, expected {(L * n, L * n)}")
+        if cov.shape not in ((L * n, L * n), (L * n + ns, L * n + ns)):
+            raise ParameterFileError(f"{path}: covariance has shape {cov.shape}, expected {(L * n, L * n)}"
+                                     + (f" or {(L * n + ns, L * n + ns)} with the shared parameters" if ns else ""))
         if not np.isfinite(cov).all():
             raise ParameterFileError(f"{path}: covariance has non-finite entries; refusing to write it")
     if std is None and cov is not None:
-        std = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+        std = np.sqrt(np.clip(np.diag(cov)[: L * n], 0.0, None))
     if std is not None:
         std = np.asarray(std, float).reshape(-1)
         if std.size != L * n or not np.isfinite(std).all():
@@ -372,8 +477,14 @@ def write_parameters(path: str | os.PathLike, model: KinematicModel, params: Par
         "plugin_version": _plugin_version(model),
         "units": "SI (m, rad)",
         "legs": legs,
-        "covariance": None if cov is None else {"order": _flat_names(model), "matrix": cov.tolist()},
+        "covariance": None if cov is None else {
+            "order": _flat_names(model) + ([str(s["name"]) for s in shared] if cov.shape[0] > L * n else []),
+            "matrix": cov.tolist()},
     }
+    if shared:
+        doc["shared"] = [{"name": str(s["name"]), "value": _finite(str(path), f"shared {s['name']!r}",
+                                                                  s.get("value", s.get("estimated"))),
+                          "unit": str(s["unit"]), "std": float(s.get("std", 0.0))} for s in shared]
     for key, value in (extra or {}).items():
         if key in _RESERVED:
             raise ParameterFileError(f"{path}: extra entry {key!r} would replace a key of the format")
@@ -478,13 +589,41 @@ def read_parameters(path: str | os.PathLike, model: KinematicModel) -> tuple[Par
     if missing_legs:
         raise ParameterFileError(f"{src}: missing leg(s) {missing_legs}; legs of {model.name} are {list(model.legs)}")
     params = ParameterSet.from_mapping(model.legs, model.parameter_names, values)
-    return params, _read_covariance(src, model, doc.get("covariance"))
+    extra = [str(s.get("name")) for s in doc.get("shared") or [] if isinstance(s, dict)]
+    return params, _read_covariance(src, model, doc.get("covariance"), extra)
 
 
-def _read_covariance(src: str, model: KinematicModel, cov_doc: Any) -> np.ndarray | None:
+def read_shared(path: str | os.PathLike) -> list[dict[str, Any]]:
+    """The shared parameters of a parameter file (sensor frame, target offsets...), ``[]`` if none.
+
+    Each is ``{"name", "value", "unit", "std"}`` (SI units).
+
+    Raises
+    ------
+    ParameterFileError
+        On a malformed ``shared`` list or a non-finite value.
+    """
+    src = str(path)
+    try:
+        doc = json.loads(_read_text(path, ParameterFileError), parse_constant=_reject_constant)
+    except (json.JSONDecodeError, ValueError) as exc:
+        raise ParameterFileError(f"{src}: not a valid JSON parameter file: {exc}") from exc
+    entries = doc.get("shared") if isinstance(doc, dict) else None
+    if entries is None:
+        return []
+    if not isinstance(entries, list) or not all(isinstance(e, dict) and "name" in e and "value" in e for e in entries):
+        raise ParameterFileError(f"{src}: \"shared\" must be a list of {{\"name\", \"value\", \"unit\", \"std\"}} objects")
+    return [{"name": str(e["name"]), "value": _finite(src, f"shared {e['name']!r}", e["value"]),
+             "unit": str(e.get("unit", "")), "std": _finite(src, f"shared {e['name']!r} std", e.get("std", 0.0))}
+            for e in entries]
+
+
+def _read_covariance(src: str, model: KinematicModel, cov_doc: Any, shared: Sequence[str] = ()) -> np.ndarray | None:
+    """The legs block of the covariance, in the model's order (the file may also cover shared parameters)."""
     if cov_doc is None:
         return None
-    names = _flat_names(model)
+    legs_names = _flat_names(model)
+    names = legs_names + [s for s in shared if s in (cov_doc.get("order") or [] if isinstance(cov_doc, dict) else [])]
     if not isinstance(cov_doc, dict) or not isinstance(cov_doc.get("order"), list) or not isinstance(cov_doc.get("matrix"), list):
         raise ParameterFileError(f"{src}: covariance must be null or {{\"order\": [...], \"matrix\": [[...]]}}")
     order = [str(o) for o in cov_doc["order"]]
@@ -502,5 +641,5 @@ def _read_covariance(src: str, model: KinematicModel, cov_doc: Any) -> np.ndarra
     for i, r in enumerate(matrix):
         for j, v in enumerate(r):
             M[i, j] = _finite(src, f"covariance [{order[i]}, {order[j]}]", v)
-    perm = [order.index(n) for n in names]
+    perm = [order.index(n) for n in legs_names]
     return M[np.ix_(perm, perm)]

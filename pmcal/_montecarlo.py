@@ -98,7 +98,15 @@ class StrategyStatistics:
 
 @dataclass
 class MonteCarloResult:
-    """Statistics per strategy, and the settings of the study."""
+    """Statistics per strategy, and the settings of the study.
+
+    Attributes
+    ----------
+    fixed : tuple of str
+        Parameters held at their nominal values in every leg (``model.fixed``).
+    held : tuple of str
+        Leg parameters (``"1.Ax"``) held at their nominal values to fix a measurement setup's gauge.
+    """
 
     mechanism: str
     trials: int
@@ -108,6 +116,12 @@ class MonteCarloResult:
     legs: tuple[str, ...]
     settings: dict = field(default_factory=dict)
     fixed: tuple[str, ...] = ()
+    held: tuple[str, ...] = ()
+
+    def free_mask(self) -> np.ndarray:
+        """Boolean ``(n_legs, n_params)``: the parameters estimated (not fixed nor held)."""
+        return np.array([[p not in self.fixed and f"{leg}.{p}" not in self.held for p in self.parameter_names]
+                         for leg in self.legs])
 
     def to_dict(self) -> dict:
         """JSON-ready summary."""
@@ -119,8 +133,11 @@ class MonteCarloResult:
                 params = []
                 for j, p in enumerate(self.parameter_names):
                     e = st.errors[:, k, j]
-                    if p in self.fixed:  # held at its nominal value: the error is the nominal's, no spread
-                        params.append({"name": p, "fixed": True, "error_mean": float(st.error_mean[k, j])})
+                    if p in self.fixed or f"{leg}.{p}" in self.held:  # held at its nominal value: no spread
+                        entry = {"name": p, "fixed": True, "error_mean": float(st.error_mean[k, j])}
+                        if f"{leg}.{p}" in self.held:
+                            entry["held"] = "gauge"
+                        params.append(entry)
                         continue
                     params.append({
                         "name": p,
@@ -316,5 +333,8 @@ def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
                 "method": proto.method, "noise": {"pose": noise.pose, "joint": noise.joint}, "real_sigma": real_sigma,
                 "grid_points": 0 if grid is None else int(len(grid)), "batched": proto.estimator.batched,
                 "chunk_size": size}
+    held = tuple(h for p in protocols.values() if p.gauge is not None for h in p.gauge.held if "." in h
+                 and h.split(".", 1)[0] in model.legs)
+    settings["setup"] = proto.setup.describe()
     return MonteCarloResult(model.name, trials, seed, out, model.parameter_names, model.legs, settings,
-                            tuple(model.fixed))
+                            tuple(model.fixed), tuple(dict.fromkeys(held)))

@@ -262,6 +262,8 @@ class CalibrationResult:
                 entry["crb"] = float(lo.crb_std[j])
                 if name in ident.fixed:
                     entry["fixed"] = True
+                if ident.gauge and f"{lo.leg}.{name}" in ident.gauge["held"]:
+                    entry["held"] = "gauge"
                 params.append(entry)
             resid = ident.residuals[:, lo.index]
             legs.append({
@@ -461,15 +463,16 @@ class CalibrationProtocol:
             if prior is None:
                 res = exchange_design(blocks, task.n_poses, criterion=self.criterion, n_starts=self.n_starts,
                                       seed=_stream(self.seed, 2, task.key), prediction=prediction)
-            else:  # the prior as one more block, always in the design
-                b = max(blocks.shape[1], prior.shape[0])
-                padded = np.zeros((blocks.shape[0] + 1, b, blocks.shape[2]))
-                padded[:-1, : blocks.shape[1]] = blocks
-                padded[-1, : prior.shape[0]] = prior
-                res = exchange_design(padded, task.n_poses + 1, criterion=self.criterion, n_starts=self.n_starts,
-                                      seed=_stream(self.seed, 2, task.key), prediction=prediction,
-                                      fixed=[blocks.shape[0]])
-                kept = res.indices[res.indices < blocks.shape[0]]
+            else:  # the prior as pseudo-candidates of the pool's block size, always in the design
+                P, b, p = blocks.shape
+                k = -(-prior.shape[0] // b)
+                extra = np.zeros((k * b, p))
+                extra[: prior.shape[0]] = prior
+                pool_and_prior = np.concatenate([blocks, extra.reshape(k, b, p)])
+                res = exchange_design(pool_and_prior, task.n_poses + k, criterion=self.criterion,
+                                      n_starts=self.n_starts, seed=_stream(self.seed, 2, task.key),
+                                      prediction=prediction, fixed=list(range(P, P + k)))
+                kept = res.indices[res.indices < P]
                 kept.flags.writeable = False
                 res = dataclasses.replace(res, indices=kept)
         except IdentifiabilityError as exc:

@@ -13,6 +13,7 @@ import numpy as np
 from ._model import KinematicModel
 from ._parameters import ParameterSet
 from ._pipeline import CalibrationProtocol, CalibrationResult
+from ._setup import MeasurementSetup
 from ._simulation import VirtualMechanism, disturbed_parameters
 from ._strategies import Strategy, get_strategy
 from ._types import NoiseModel
@@ -65,7 +66,8 @@ def real_parameters(model: KinematicModel, real_sigma: float | None, seed: int) 
 def run_simulation(model: KinematicModel, strategies: list[str | Strategy], *, poses_per_leg: int = 18, seed: int = 0,
                    noise: NoiseModel | None = None, real: ParameterSet | None = None, margin: float | None = None,
                    weighted: bool = False, pooled: bool = False, criterion: str = "O1",
-                   method: str = "gauss-newton", executor=None) -> dict[str, CalibrationResult]:
+                   method: str = "gauss-newton", executor=None,
+                   setup: MeasurementSetup | None = None) -> dict[str, CalibrationResult]:
     """Calibrate a virtual mechanism with each strategy on the same truth and noise model.
 
     Parameters
@@ -83,6 +85,8 @@ def run_simulation(model: KinematicModel, strategies: list[str | Strategy], *, p
         Applied to the strategies that have a pooled variant (divide and conquer).
     executor : concurrent.futures-style executor, optional
         Runs the protocol's tasks (default serially).
+    setup : MeasurementSetup, optional
+        What the virtual sensor measures (default the pose in the base frame).
 
     Returns
     -------
@@ -90,13 +94,13 @@ def run_simulation(model: KinematicModel, strategies: list[str | Strategy], *, p
         ``{strategy name: CalibrationResult}``.
     """
     noise = noise or model.spec.noise
-    source = VirtualMechanism(model, real, noise)
+    source = VirtualMechanism(model, real, noise, setup=setup)
     out = {}
     for s in strategies:
         strategy = get_strategy(s)
         proto = CalibrationProtocol(model, strategy=strategy, poses_per_leg=poses_per_leg, criterion=criterion,
                                     pooled=pooled and strategy.pooled_variant is not None, weighted=weighted,
                                     method=method, margin=margin, noise=stated_noise(model, noise), seed=seed,
-                                    executor=executor)
+                                    executor=executor, setup=setup)
         out[strategy.name] = proto.run(source)
     return out

@@ -19,6 +19,7 @@ from ._measurements import Measurements
 from ._model import KinematicModel
 from ._parameters import ParameterSet
 from ._pipeline import CalibrationProtocol, CalibrationResult, _where
+from ._setup import MeasurementSetup
 from ._strategies import Strategy, get_strategy
 from ._types import NoiseModel
 from .exceptions import DataError, UnreachablePoseError, WorkspaceError
@@ -48,7 +49,8 @@ def _pose_text(model: KinematicModel, pose: np.ndarray) -> str:
 
 def design_plan(model: KinematicModel, *, strategy: str | Strategy = "divide-and-conquer", poses_per_leg: int = 18,
                 criterion: str = "O1", seed: int = 0, nominal: ParameterSet | None = None,
-                margin: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                margin: float | None = None,
+                setup: MeasurementSetup | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Design the poses to measure and the joint commands that reach them.
 
     Parameters
@@ -67,6 +69,8 @@ def design_plan(model: KinematicModel, *, strategy: str | Strategy = "divide-and
         plugin's nominal parameters.
     margin : float, optional
         Conditioning margin of the usable workspace.
+    setup : MeasurementSetup, optional
+        What will be measured: the design accounts for it (and for the shared parameters).
 
     Returns
     -------
@@ -78,13 +82,13 @@ def design_plan(model: KinematicModel, *, strategy: str | Strategy = "divide-and
     """
     work = _with_nominal(model, nominal)
     plan = CalibrationProtocol(work, strategy=strategy, poses_per_leg=poses_per_leg, criterion=criterion,
-                               margin=margin, seed=seed).plan()
+                               margin=margin, seed=seed, setup=setup).plan()
     return plan.poses, plan.tags, work.inverse(plan.poses, work.nominal)
 
 
 def validate_measurements(model: KinematicModel, measurements: Measurements, *, strategy: str | Strategy = "divide-and-conquer",
                           pooled: bool = False, nominal: ParameterSet | None = None,
-                          margin: float | None = None) -> None:
+                          margin: float | None = None, setup: MeasurementSetup | None = None) -> None:
     """Check measurements before identifying: workspace, reach and pose counts.
 
     Parameters
@@ -114,46 +118,70 @@ def validate_measurements(model: KinematicModel, measurements: Measurements, *, 
     DataError
         A leg with fewer poses than parameters, or a bad strategy.
     """
-    plan = get_strategy(strategy, pooled=pooled)
+    setup = setup or MeasurementSetup()
+    plan = get_strategy(strategy, pooled=pooled, coupled=not setup.is_default)
     if measurements.poses.shape[1] != model.n_pose or measurements.joints.shape[1] != model.n_legs:
         raise DataError(
             f"{measurements.source}: measurements have {measurements.poses.shape[1]} pose coordinates and "
             f"{measurements.joints.shape[1]} joint readings; {model.name} needs {model.n_pose} and {model.n_legs}"
         )
+    _check_setup(model, measurements, setup)
     initial = nominal if nominal is not None else model.nominal
     margin = model.spec.default_margin if margin is None else float(margin)
     ws = model.workspace(margin)
-    inside = np.asarray(ws.contains(measurements.poses), bool)
+    poses = measurements.poses
+    if not setup.is_default:  # the poses are not measured in the base frame: where the encoders put the platform
+        from ._coupled import _starting_poses
+
+        poses = _starting_poses(model, measurements.joints, initial, measurements, np.arange(len(measurements)))
+    inside = np.asarray(ws.contains(poses), bool)
     if not inside.all():
         # tolerance: measured poses scatter around designed ones by the real mechanism's errors
         ref = model.spec.home if model.spec.home is not None else ws.sample(1, np.random.default_rng(0))[0]
         out = np.flatnonzero(~inside)
-        inside[out] = model.usable(measurements.poses[out], initial, CHECK_FRACTION * margin, reference=ref)
+        inside[out] = model.usable(poses[out], initial, CHECK_FRACTION * margin, reference=ref)
     if not inside.all():
         i = int(np.flatnonzero(~inside)[0])
         raise WorkspaceError(
-            f"{_where(measurements, i)}: pose ({_pose_text(model, measurements.poses[i])}) lies outside the usable "
+            f"{_where(measurements, i)}: pose ({_pose_text(model, poses[i])}) lies outside the usable "
             f"workspace {ws.describe()} (SI units) and is not usable with conditioning margin "
             f"{CHECK_FRACTION * margin:g} either ({int((~inside).sum())} such pose(s))"
         )
     for k, leg in enumerate(model.legs):
         try:
-            model.inverse_leg(k, measurements.poses, initial.array[k])
+            model.inverse_leg(k, poses, initial.array[k])
         except UnreachablePoseError as exc:
             i = int(exc.indices[0])
             raise UnreachablePoseError(
                 f"{_where(measurements, i)}: leg {leg!r} of {model.name} cannot reach pose "
-                f"({_pose_text(model, measurements.poses[i])}) with the nominal parameters "
+                f"({_pose_text(model, poses[i])}) with the nominal parameters "
                 f"({len(exc.indices)} such pose(s))",
                 leg=leg, indices=exc.indices,
             ) from exc
     plan.check_rows(model, measurements)
 
 
+def _check_setup(model: KinematicModel, measurements: Measurements, setup: MeasurementSetup) -> None:
+    """The measurements hold what the setup says a row holds."""
+    src = measurements.source
+    if setup.measure == "positions":
+        if measurements.targets is None:
+            raise DataError(f"{src}: the setup measures target positions ({', '.join(t.name for t in setup.targets)}), "
+                            f"but the file has pose columns {list(model.pose_names)} and no target columns")
+        if measurements.targets.shape[1] != len(setup.targets):
+            raise DataError(f"{src}: the file has {measurements.targets.shape[1]} target(s), the setup "
+                            f"{len(setup.targets)} ({', '.join(t.name for t in setup.targets)}); say --targets "
+                            f"{measurements.targets.shape[1]}")
+    elif measurements.targets is not None:
+        raise DataError(f"{src}: the file holds target positions: identify with --measure positions "
+                        f"(--targets {measurements.targets.shape[1]})")
+
+
 def identify_measurements(model: KinematicModel, measurements: Measurements, *,
                           strategy: str | Strategy = "divide-and-conquer", weighted: bool = False, pooled: bool = False,
                           nominal: ParameterSet | None = None, noise: NoiseModel | None = None,
-                          margin: float | None = None, method: str | Estimator = "gauss-newton") -> CalibrationResult:
+                          margin: float | None = None, method: str | Estimator = "gauss-newton",
+                          setup: MeasurementSetup | None = None) -> CalibrationResult:
     """Validate measured data, then identify every leg (or all legs stacked).
 
     Parameters
@@ -177,11 +205,15 @@ def identify_measurements(model: KinematicModel, measurements: Measurements, *,
         tolerance described in :func:`validate_measurements`); default the plugin's.
     method : str or Estimator
         The estimator (:data:`pmcal.ESTIMATORS`).
+    setup : MeasurementSetup, optional
+        What the rows hold and in which frame (default: the pose in the base frame); with a
+        sensor frame or targets, the shared parameters are identified with the legs.
 
     Returns
     -------
     CalibrationResult
-        With ``source`` the file, ``covariance``, ``outliers`` (by file line, largest first).
+        With ``source`` the file, ``covariance``, ``outliers`` (by file line, largest first),
+        and ``shared`` with a measurement setup.
 
     Raises
     ------
@@ -191,8 +223,9 @@ def identify_measurements(model: KinematicModel, measurements: Measurements, *,
         When the poses leave a parameter combination unobservable (named in the message).
     """
     protocol = CalibrationProtocol(model, strategy=strategy, pooled=pooled, weighted=weighted, method=method,
-                                   margin=margin, noise=noise, poses_per_leg=max(18, model.n_params))
-    validate_measurements(model, measurements, strategy=protocol.strategy, nominal=nominal, margin=margin)
+                                   margin=margin, noise=noise, poses_per_leg=max(18, model.n_params), setup=setup)
+    validate_measurements(model, measurements, strategy=protocol.strategy, nominal=nominal, margin=margin,
+                          setup=protocol.setup)
     return protocol.calibrate(measurements, initial=nominal)
 
 

@@ -27,6 +27,7 @@ from .._types import NoiseModel
 from ..exceptions import DataError
 from ._choices import add_criterion, add_method, add_strategy
 from ._model_args import add_mechanism_arguments, model_from
+from ._setup_args import add_setup_arguments, setup_from
 
 __all__ = ["register", "cmd_simulate", "cmd_compare", "cmd_demo", "format_summary", "format_compare"]
 _DEMO_MECHANISM = "planar-5r"
@@ -68,6 +69,7 @@ def _common(p: argparse.ArgumentParser, *, strategy: bool) -> None:
                    help="worker processes for --executor process|dask (default: the CPU count)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="join an existing Dask scheduler (tcp://host:port) instead of starting a local cluster")
+    add_setup_arguments(p)
     p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
     p.add_argument("--quiet", action="store_true", help="print only one line per strategy; no progress bar")
 
@@ -197,9 +199,21 @@ def format_summary(model: KinematicModel, results: dict[str, CalibrationResult],
                 real = p.get("real")
                 real_s = f"{real:13.7g}" if real is not None else f"{'-':>13s}"
                 err_s = f"{p['estimated'] - real:10.2e}" if real is not None else f"{'-':>10s}"
-                std_s = f"{'fixed':>10s}" if p.get("fixed") else f"{p['std']:10.2e}"
+                std_s = f"{'gauge':>10s}" if p.get("held") else f"{'fixed':>10s}" if p.get("fixed") else f"{p['std']:10.2e}"
                 lines.append(f"    {label:12s} {p['nominal']:13.7g} {real_s} {p['estimated']:13.7g} "
                              f"{std_s} {err_s}")
+        if d.get("shared"):
+            lines.append(f"  shared parameters ({d['setup'].get('measure')}; gauge: "
+                         f"{', '.join(d['gauge']['held']) if d.get('gauge') and d['gauge']['held'] else 'none'} held at "
+                         "nominal):")
+            lines.append(f"    {'parameter':16s} {'nominal':>13s} {'real':>13s} {'estimated':>13s} {'std':>10s} {'error':>10s}")
+            for p in d["shared"]:
+                real = p.get("real")
+                real_s = f"{real:13.7g}" if real is not None else f"{'-':>13s}"
+                err_s = f"{p['estimated'] - real:10.2e}" if real is not None else f"{'-':>10s}"
+                std_s = f"{p['std']:10.2e}" if p.get("identified") else f"{'held':>10s}"
+                lines.append(f"    {p['name'] + ' [' + p['unit'] + ']':16s} {p['nominal']:13.7g} {real_s} "
+                             f"{p['estimated']:13.7g} {std_s} {err_s}")
         if acc:
             lines.append(f"  accuracy over the usable workspace ({acc['points']} points), position error:")
             lines.append(f"    before: RMS {acc['rms_before']:.3e} m, max {acc['max_before']:.3e} m")
@@ -259,13 +273,14 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     noise = _noise(model, args.noise)
     real, real_info = real_parameters(model, args.real_sigma, args.seed)
     strategies = list(COMPARED) if args.strategy == "both" else [args.strategy]
+    setup = setup_from(args, model)
     if args.write_measurements is not None and len(strategies) != 1:
         raise DataError("--write-measurements writes one strategy's measurements: add --strategy "
                         f"{' or --strategy '.join(COMPARED)}")
     with make_executor(args.executor, workers=args.workers, scheduler=args.scheduler) as executor:
         results = run_simulation(model, strategies, poses_per_leg=args.poses_per_leg, seed=args.seed, noise=noise,
                                  real=real, margin=args.margin, weighted=args.weighted, pooled=args.pooled,
-                                 criterion=args.criterion, method=args.method, executor=executor)
+                                 criterion=args.criterion, method=args.method, executor=executor, setup=setup)
     figures: list[str] = []
     if args.plots is not None:
         if not _have_matplotlib():
@@ -275,7 +290,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         from .._io import write_measurements
 
         res = results[strategies[0]]
-        write_measurements(args.write_measurements, model, res.measurements,
+        write_measurements(args.write_measurements, model, res.measurements, setup=setup,
                            comment=f"simulated by pmcal simulate {model.name}: strategy {strategies[0]}, seed {args.seed}, "
                                    f"real parameters {real_info.get('source', 'embedded')}")
         written = [*figures, str(args.write_measurements)]
@@ -322,6 +337,12 @@ def format_compare(mc) -> str:
                 lines.append(f"    {leg['leg']:6s} {p['name']:8s} {p['error_std']:10.3e} {p['predicted_std']:10.3e} "
                              f"{p['crb']:10.3e} {p['std_over_predicted']:9.3f} {p['std_over_crb']:8.3f} "
                              f"{p['bias_z']:7.2f}")
+        for p in e.get("shared", []):
+            if not p.get("identified"):
+                lines.append(f"    {'shared':6s} {p['name']:8s} held at its nominal value (gauge or known)")
+                continue
+            lines.append(f"    {'shared':6s} {p['name']:8s} {p['error_std']:10.3e} {p['predicted_std']:10.3e} "
+                         f"{p['crb']:10.3e} {p['std_over_predicted']:9.3f} {p['std_over_crb']:8.3f} {p['bias_z']:7.2f}")
         biased = [f"{leg['leg']}.{p['name']}" for leg in e["legs"] for p in leg["parameters"]
                   if not p.get("fixed") and abs(p["bias_z"]) > 5]
         if biased:
@@ -343,7 +364,7 @@ def format_compare(mc) -> str:
                 mlo, mhi = min(ma, mb), max(ma, mb)
                 verdict.append(f"{lo} had the lower median workspace RMS after calibration "
                                f"({mlo:.3e} m against {mhi:.3e} m for {hi}, a factor {mhi / mlo:.2f})")
-        free = np.tile(~np.isin(mc.parameter_names, mc.fixed), len(mc.legs))
+        free = mc.free_mask().ravel()
         stda, stdb = sa.error_std.ravel()[free], sb.error_std.ravel()[free]
         total = stda.size
         na, nb = int((stda < stdb).sum()), int((stdb < stda).sum())
@@ -371,7 +392,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
                          real_sigma=args.real_sigma, weighted=args.weighted, pooled=args.pooled,
                          criterion=args.criterion, margin=args.margin, evaluate=not args.no_evaluate, method=args.method,
                          executor=None if args.executor == "serial" else executor,
-                         progress=not (args.json or args.quiet))
+                         progress=not (args.json or args.quiet), setup=setup_from(args, model))
     if args.json:
         _dump(mc.to_dict())
         return 0

@@ -1,0 +1,46 @@
+"""``--measure``, ``--targets`` and ``--sensor-frame``: the measurement setup on the command line."""
+
+from __future__ import annotations
+
+import argparse
+
+from ..exceptions import DataError
+
+__all__ = ["add_setup_arguments", "setup_from"]
+
+
+def add_setup_arguments(p: argparse.ArgumentParser, *, from_file: bool = False) -> None:
+    """Add the measurement-setup options (SI units)."""
+    default = " (default: what the file's '# setup:' line says, else pose)" if from_file else " (default: pose)"
+    p.add_argument("--measure", choices=("pose", "positions"), default=None,
+                   help="what the sensor measures per row: the platform frame's pose, or the positions of targets on "
+                        "the platform (m)" + default)
+    p.add_argument("--targets", type=int, default=None, metavar="N",
+                   help="with --measure positions: how many of the plugin's targets are measured (default: all)")
+    p.add_argument("--sensor-frame", action="store_true", default=None,
+                   help="the sensor measures in its own frame, whose pose in the base frame (m, rad) is identified with "
+                        "the parameters (its nominal pose is the plugin's)")
+
+
+def setup_from(args: argparse.Namespace, model, header: dict[str, str] | None = None):
+    """The :class:`pmcal.MeasurementSetup` of the options, completed by a measurement file's header.
+
+    Raises
+    ------
+    DataError
+        When the options contradict the file's header.
+    """
+    from .._setup import resolve_setup
+
+    header = header or {}
+    measure = args.measure or header.get("measure", "pose")
+    if args.measure and "measure" in header and header["measure"] != args.measure:
+        raise DataError(f"--measure {args.measure} contradicts the measurement file, whose header says "
+                        f"measure={header['measure']}")
+    targets = args.targets
+    if targets is None and measure == "positions" and header.get("targets"):
+        targets = len([t for t in header["targets"].split(",") if t.strip()])
+    sensor = args.sensor_frame
+    if sensor is None:
+        sensor = header.get("sensor_frame") == "identified"
+    return resolve_setup(model.spec, measure=measure, targets=targets, sensor_frame=bool(sensor))
