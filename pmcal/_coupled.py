@@ -412,16 +412,19 @@ def _gauge_text(v: np.ndarray, names: tuple[str, ...]) -> str:
 
 
 def find_gauge(lin: CoupledLinearization, candidates: np.ndarray) -> Gauge:
-    """The gauge directions of a linearisation and the parameters that fix them, chosen in order.
+    """The gauge directions of a linearisation and the parameters that fix them.
 
     The directions are the null space of the column-scaled reduced information over the
-    ``candidates`` (free parameters before any gauge is held); the parameters held are taken
-    greedily wherever one removes a direction the earlier choices leave, in this order of
-    preference: leg lengths and positions (unit ``m``) leg after leg, then the legs' other
-    parameters, the shared ones last. For a planar 5R that holds leg 1's base joint and leg 2's
-    ``Ay`` (the x axis through both base joints, as a drawing defines the base frame) rather than
-    an encoder offset, which would tie the frame's orientation to encoder readings.
+    ``candidates`` (free parameters before any gauge is held). The parameters held are chosen
+    by QR with column pivoting on the null directions (in parameter units), the classical choice
+    of a best-conditioned subset: among the legs' lengths and positions (unit ``m``) first, then
+    the legs' other parameters, the shared ones last. A rotation of the frame is thus pinned by
+    coordinates far from its axis: a Gough platform's base plane by three base joints of
+    different pairs, a planar 5R's orientation by its two base joints rather than by an encoder
+    offset, which would tie the frame's orientation to encoder readings.
     """
+    import scipy.linalg
+
     pr = lin.problem
     H = lin.information()
     idx = np.flatnonzero(candidates)
@@ -430,31 +433,35 @@ def find_gauge(lin: CoupledLinearization, candidates: np.ndarray) -> Gauge:
     d = np.where(d > 0, d, 1.0)
     lam, V = np.linalg.eigh(Hc / np.outer(d, d))
     s = np.sqrt(np.clip(lam, 0.0, None))
-    null = V[:, s <= _GAUGE_TOL * s.max()]
+    null = V[:, s <= _GAUGE_TOL * s.max()] / d[:, None]  # in parameter units
+    k = null.shape[1]
     names = tuple(pr.param_names[i] for i in idx)
-    if null.shape[1] == 0:
+    if k == 0:
         return Gauge((), ())
-    directions = tuple(_gauge_text(null[:, i] / d * np.max(d), names) for i in range(null.shape[1]))
-    held: list[int] = []
-    basis = np.zeros((0, null.shape[1]))
     units = {p.name: p.unit for p in pr.model.spec.leg.parameters}
-
-    def preference(i: int) -> tuple[int, int]:
-        name = names[i]
-        if name in pr.shared.names:
-            return (2, i)
-        return (0 if units.get(name.split(".", 1)[1]) == "m" else 1, i)
-
-    for i in sorted(range(len(idx)), key=preference):
-        row = null[i]
-        rest = row - basis.T @ (basis @ row) if basis.size else row
-        if np.linalg.norm(rest) > 0.1:
-            held.append(i)
-            basis = np.vstack([basis, rest / np.linalg.norm(rest)])
-            if len(held) == null.shape[1]:
-                break
-    held.sort()
-    return Gauge(tuple(names[i] for i in held), directions)
+    tiers = [[i for i, n in enumerate(names) if n not in pr.shared.names and units.get(n.split(".", 1)[1]) == "m"],
+             [i for i, n in enumerate(names) if n not in pr.shared.names and units.get(n.split(".", 1)[1]) != "m"],
+             [i for i, n in enumerate(names) if n in pr.shared.names]]
+    held: list[int] = []
+    rest = null.copy()
+    for tier in tiers:
+        if len(held) == k or not tier:
+            continue
+        rows = rest[tier]  # the null directions' components on this tier's parameters
+        _, R, piv = scipy.linalg.qr(rows.T, pivoting=True, mode="economic")
+        diag = np.abs(np.diag(R))
+        take = [tier[piv[j]] for j in range(min(len(diag), k - len(held))) if diag[j] > 1e-6 * np.abs(null).max()]
+        held.extend(take)
+        if take:  # remove the directions the chosen parameters fix
+            Q, _ = np.linalg.qr(null[held].T)
+            rest = null - null @ Q @ Q.T
+    if len(held) < k:
+        held = list(range(k))  # pragma: no cover - a null space always has k independent rows
+    # each direction written as the change that moves one held parameter by 1 and the others not
+    canon = null @ np.linalg.solve(null[held], np.eye(k))
+    directions = tuple(f"moving {names[held[j]]} alone: " + _gauge_text(canon[:, j], names) for j in range(k))
+    order = sorted(range(k), key=lambda j: held[j])
+    return Gauge(tuple(names[held[j]] for j in order), tuple(directions[j] for j in order))
 
 
 @functools.lru_cache(maxsize=16)

@@ -266,6 +266,7 @@ class CalibrationResult:
                     entry["held"] = "gauge"
                 params.append(entry)
             resid = ident.residuals[:, lo.index]
+            resid = resid[np.isfinite(resid)]  # a coupled problem reads each leg at some rows only
             legs.append({
                 "leg": lo.leg,
                 "poses": int(lo.poses.shape[0]),

@@ -16,13 +16,14 @@ from pathlib import Path
 
 import numpy as np
 
-from .._io import read_measurements, read_parameters, write_parameters, write_plan
+from .._io import read_measurements, read_parameters, read_setup_header, write_parameters, write_plan
 from .._registry import build_model
 from .._types import NoiseModel
 from .._workflow import design_plan, evaluate_parameters, identify_measurements, predicted_error_map
 from ..exceptions import DataError
 from ._choices import add_criterion, add_method, add_strategy
 from ._model_args import add_mechanism_arguments, model_from
+from ._setup_args import add_setup_arguments, setup_from
 
 _UNITS = "All quantities are SI units: lengths in metres (m), angles in radians (rad)."
 
@@ -45,6 +46,7 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the candidate draw and exchange starts; default 0")
     p.add_argument("--margin", type=float, default=None, metavar="M",
                    help="conditioning margin of the usable workspace (dimensionless, 0..1); default the plugin's")
+    add_setup_arguments(p)
     p.add_argument("-o", "--output", required=True, metavar="PLAN.csv", help="plan file to write")
     p.set_defaults(func=cmd_design)
 
@@ -66,6 +68,7 @@ def register(sub) -> None:
                    help="standard deviation of each joint reading (rad or m); default the plugin's")
     p.add_argument("--margin", type=float, default=None, metavar="M",
                    help="conditioning margin of the usable workspace the poses must lie in; default the plugin's")
+    add_setup_arguments(p, from_file=True)
     p.add_argument("--json", action="store_true", help="print the report as one JSON document")
     p.add_argument("-o", "--output", required=True, metavar="CALIBRATED.json",
                    help="parameter file to write (values, std, covariance and the report)")
@@ -96,12 +99,16 @@ def cmd_design(args: argparse.Namespace) -> int:
     """Design a plan and write it."""
     model = model_from(args)
     nominal = _nominal(model, args.nominal)
+    setup = setup_from(args, model)
     poses, legs, commands = design_plan(model, strategy=args.strategy, poses_per_leg=args.poses_per_leg,
-                                        criterion=args.criterion, seed=args.seed, nominal=nominal, margin=args.margin)
+                                        criterion=args.criterion, seed=args.seed, nominal=nominal, margin=args.margin,
+                                        setup=setup)
+    fill = ("replace pose and q cells by the measured values" if setup.measure == "pose" and setup.sensor is None
+            else f"record {setup.text()}, and the q cells, in a measurement file (pmcal identify reads both)")
     comment = (f"designed by pmcal design: strategy {args.strategy}, criterion {args.criterion}, "
                f"{args.poses_per_leg} poses per leg, seed {args.seed}"
                + (f", nominal {args.nominal}" if args.nominal else "")
-               + "\nq columns: joint commands of the nominal model; replace pose and q cells by the measured values")
+               + f"\nq columns: joint commands of the nominal model (pose columns: commanded poses, base frame); {fill}")
     write_plan(args.output, model, poses, legs, commands, comment=comment)
     print(f"wrote {len(poses)} poses to {args.output}")
     return 0
@@ -123,12 +130,14 @@ def cmd_identify(args: argparse.Namespace) -> int:
     model = model_from(args)
     nominal = _nominal(model, args.nominal)
     meas = read_measurements(args.measurements, model)
+    setup = setup_from(args, model, read_setup_header(args.measurements))
     report = identify_measurements(model, meas, strategy=args.strategy, weighted=args.weighted, pooled=args.pooled,
                                    nominal=nominal, noise=_noise(model, args), margin=args.margin,
-                                   method=args.method)
+                                   method=args.method, setup=setup)
     doc = {"mechanism": model.name, **report.to_dict()}
-    write_parameters(args.output, model, report.parameters, covariance=report.covariance, std=report.std,
-                     extra={"report": doc})
+    covariance = report.full_covariance if report.shared else report.covariance
+    write_parameters(args.output, model, report.parameters, covariance=covariance, std=report.std,
+                     extra={"report": doc}, shared=report.shared)
     for o in report.outliers:
         print(f"pmcal identify: warning: {meas.source}, line {o['line']}: probable outlier for leg {o['leg']} "
               f"(joint residual {o['residual']:.3g}, whitened above 4)", file=sys.stderr)
@@ -144,8 +153,11 @@ def cmd_identify(args: argparse.Namespace) -> int:
             print(f"leg {leg['leg']}: {leg['poses']} poses, {state} in {leg['iterations']} iterations, "
                   f"residual rms {leg['residual_rms']:.3g}, chi2/dof {leg['chi2_dof']:.3g}")
             for p in leg["parameters"]:
-                std = "fixed" if p.get("fixed") else f"std {p['std']:.2g}"
+                std = "held (gauge)" if p.get("held") else "fixed" if p.get("fixed") else f"std {p['std']:.2g}"
                 print(f"  {p['name']:8s} nominal {p['nominal']:12.6g}  estimated {p['estimated']:12.8g}  {std}")
+        for p in doc["shared"]:
+            std = f"std {p['std']:.2g}" if p["identified"] else "held"
+            print(f"shared {p['name']:14s} [{p['unit']}] nominal {p['nominal']:12.6g}  estimated {p['estimated']:12.8g}  {std}")
         print(f"wrote {args.output}")
     return 0 if report.success else 1
 
