@@ -36,6 +36,7 @@ import numpy as np
 import sympy
 
 from . import Coordinate, IKBranch, LegData, LegTemplate, MechanismSpec, NoiseModel, Parameter
+from ._bench_coupled import bench_coupled_legs
 from ._bench_design import _structured_pool, bench_design
 from ._bench_startup import bench_startup
 from ._design import _column_scale, _FastScorer, _ridge_for
@@ -386,6 +387,7 @@ def run_benchmarks(quick: bool = False, progress: bool = False) -> list[dict]:
         ("monte carlo", lambda: bench_monte_carlo(quick=quick)),
         ("overhead", lambda: bench_overhead(quick=quick)),
         ("start-up", lambda: bench_startup(quick=quick)),
+        *[(f"shared parameters, legs {L}", (lambda L=L: bench_coupled_legs(L))) for L in legs],
     ]
     results = []
     for label, job in jobs:

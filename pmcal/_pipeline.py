@@ -354,6 +354,8 @@ class CalibrationProtocol:
         self.coupled = not self.setup.is_default or self.shared.size > 0
         self.strategy = get_strategy(strategy, pooled=pooled, coupled=self.coupled)
         self.gauge = structural_gauge(model, self.setup) if self.coupled else None
+        if self.coupled:
+            self._check_rows_fix_poses(model)
         get_criterion(criterion)
         n_free = int(model.free.sum())
         if int(poses_per_leg) < n_free:
@@ -372,6 +374,21 @@ class CalibrationProtocol:
         self.noise = noise or model.spec.noise
         self.seed = int(seed)
         self.executor = executor or SerialExecutor()
+
+    def _check_rows_fix_poses(self, model: KinematicModel) -> None:
+        """Refuse a setup whose rows hold fewer numbers than the unknown pose has coordinates."""
+        from ._coupled import model_for_setup
+
+        reads = getattr(self.strategy, "reads", "all")
+        sensor = model_for_setup(model, self.setup).size
+        numbers = sensor + (1 if reads == "own" else model.n_legs)
+        if numbers < model.n_pose:
+            raise IdentifiabilityError(
+                f"{model.name}: with {self.setup.text()}, a row of the {self.strategy.name} strategy holds {numbers} "
+                f"numbers ({sensor} from the sensor, {numbers - sensor} joint reading(s)), so the pose of a row is not "
+                f"determined by what it measures: it has {model.n_pose} coordinates {list(model.pose_names)}; measure "
+                "more targets (three not on one line fix a pose) or read every encoder at each pose (--pooled or the "
+                "traditional strategy)")
 
     @property
     def pooled(self) -> bool:
