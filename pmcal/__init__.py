@@ -46,7 +46,9 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "Traditional", "get_strategy", "register_strategy",
     ),
     "._structure": ("mechanism_graph", "mobility",),
-    "._types": ("Coordinate", "IKBranch", "Joint", "LegData", "LegTemplate", "MechanismSpec", "NoiseModel", "Parameter",),
+    "._types": ("Coordinate", "IKBranch", "Joint", "LegData", "LegTemplate", "MechanismSpec", "NoiseModel", "Parameter",
+                "FamilyParameter", "MechanismFamily",),
+    "._machine": ("Machine", "read_machine", "machine_template", "write_machine_template",),
     "._workflow": (
         "design_plan", "evaluate_parameters", "identify_measurements", "predicted_error_map",
         "validate_measurements",
@@ -60,6 +62,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "MeasurementFileError", "NotFittedError", "ParameterFileError", "PluginError", "PluginLoadError",
         "PluginWarning", "PmcalError", "PmcalWarning", "SpecError", "UnknownMechanismError",
         "UnreachablePoseError", "WorkspaceError", "SpecWarning",
+        "JointLimitError", "MachineFileError",
     ),
     ".plugin": ("hookimpl", "hookspec",),
     "._studies": ("run_simulation",),
@@ -112,6 +115,7 @@ if TYPE_CHECKING:  # pragma: no cover
         write_parameters,
         write_plan,
     )
+    from ._machine import Machine, machine_template, read_machine, write_machine_template
     from ._measurements import COMMON, Measurements, MeasurementSource
     from ._model import KinematicModel, LegDerivatives
     from ._montecarlo import MonteCarloResult, StrategyStatistics, monte_carlo
@@ -148,10 +152,12 @@ if TYPE_CHECKING:  # pragma: no cover
     from ._studies import run_simulation
     from ._types import (
         Coordinate,
+        FamilyParameter,
         IKBranch,
         Joint,
         LegData,
         LegTemplate,
+        MechanismFamily,
         MechanismSpec,
         NoiseModel,
         Parameter,
@@ -176,7 +182,9 @@ if TYPE_CHECKING:  # pragma: no cover
         DataError,
         DuplicateMechanismError,
         IdentifiabilityError,
+        JointLimitError,
         KinematicsError,
+        MachineFileError,
         MeasurementFileError,
         NotFittedError,
         ParameterFileError,
@@ -206,6 +214,13 @@ __all__ = [
     "LegData",
     "MechanismSpec",
     "NoiseModel",
+    "MechanismFamily",
+    "FamilyParameter",
+    # machine files
+    "Machine",
+    "read_machine",
+    "machine_template",
+    "write_machine_template",
     # discovery
     "Registry",
     "PluginInfo",
@@ -304,6 +319,7 @@ __all__ = [
     "SpecError",
     "KinematicsError",
     "UnreachablePoseError",
+    "JointLimitError",
     "ConvergenceError",
     "WorkspaceError",
     "IdentifiabilityError",
@@ -311,6 +327,7 @@ __all__ = [
     "DataError",
     "MeasurementFileError",
     "ParameterFileError",
+    "MachineFileError",
     "PmcalWarning",
     "PluginWarning",
     "SpecWarning",

@@ -112,6 +112,9 @@ class KinematicModel:
         self.nominal = ParameterSet.from_mapping(
             self.legs, self.parameter_names, {d.name: d.nominal for d in spec.legs}
         )
+        #: ``(n_legs, 2)`` joint limits ``[min, max]`` of each leg's joint reading (SI, -inf/inf: open).
+        self.joint_limits = np.array([getattr(d, "joint_limits", None) or (-np.inf, np.inf) for d in spec.legs],
+                                     dtype=float).reshape(self.n_legs, 2)
         self._workspaces: dict = {}
         # column scales of dq/dr for the conditioning index (angles as arc lengths)
         self._cond_scale = np.ones(self.n_pose)
@@ -553,17 +556,28 @@ class KinematicModel:
         """Sign of ``det df/dr`` at one pose: it labels the assembly mode there."""
         return float(self.singularity(_as_poses(pose, self.n_pose), params)["type2_sign"][0])
 
+    def within_limits(self, q) -> np.ndarray:
+        """Mask ``(N,)`` of the rows of joint readings ``q`` ``(N, n_legs)`` within every leg's joint limits."""
+        q = np.asarray(q, dtype=float).reshape(-1, self.n_legs)
+        lo, hi = self.joint_limits[:, 0], self.joint_limits[:, 1]
+        with np.errstate(invalid="ignore"):
+            return np.all((q >= lo) & (q <= hi), axis=1)
+
     def usable(
-        self, poses, params: ParameterSet, margin: float, reference=None, *, sign: float | None = None
+        self, poses, params: ParameterSet, margin: float, reference=None, *, sign: float | None = None,
+        joint_limits: bool = True,
     ) -> np.ndarray:
         """Mask of usable poses.
 
-        A pose is usable when every leg reaches it in the working mode, the conditioning index
-        is at least ``margin`` (and positive) and, if a ``reference`` pose (or its assembly
-        ``sign``, from :meth:`assembly_sign`) is given, the assembly mode is the same as there.
+        A pose is usable when every leg reaches it in the working mode with a joint reading
+        within its joint limits (unless ``joint_limits`` is false), the conditioning index is at
+        least ``margin`` (and positive) and, if a ``reference`` pose (or its assembly ``sign``,
+        from :meth:`assembly_sign`) is given, the assembly mode is the same as there.
         """
         poses = _as_poses(poses, self.n_pose)
         q, good = self._inverse_all(poses, params)
+        if joint_limits:
+            good &= self.within_limits(q)
         idx = np.flatnonzero(good)
         if idx.size == 0:
             return good

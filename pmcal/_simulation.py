@@ -82,8 +82,16 @@ class VirtualMechanism:
         """Joint readings at the designed poses and the poses the real mechanism reaches.
 
         The readings are the commands, except with redundant actuation (see Notes).
+
+        Raises
+        ------
+        JointLimitError
+            When a command lies outside a leg's joint limits: the virtual mechanism refuses it.
         """
+        from ._usability import check_commands
+
         q = self.model.inverse(poses, self.command)
+        check_commands(self.model, q, poses, "the virtual mechanism")
         true = self.model.forward(q, self.real, seed=poses)
         if self.model.n_legs > self.model.n_pose:  # redundant: the readings are the taut legs' real IK
             q = self.model.inverse(true, self.real)

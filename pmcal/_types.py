@@ -29,6 +29,8 @@ __all__ = [
     "LegData",
     "MechanismSpec",
     "NoiseModel",
+    "FamilyParameter",
+    "MechanismFamily",
 ]
 
 
@@ -176,11 +178,17 @@ class LegData:
         Nominal value of every parameter of the template, by name.
     real : Mapping[str, float], optional
         Embedded "real" values (e.g. the paper's Table 2) used as the default virtual mechanism.
+    joint_limits : tuple of float, optional
+        ``(min, max)`` of the leg's actuated joint reading ``q``, in the joint's SI unit (m for a
+        prismatic joint, rad for a revolute one; ``-inf``/``inf`` for an open side). Usable
+        workspaces keep only the poses whose joint commands lie within them, and the simulator
+        and the plan never command outside them. None: no limit.
     """
 
     name: str
     nominal: Mapping[str, float]
     real: Mapping[str, float] | None = None
+    joint_limits: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -245,6 +253,16 @@ class MechanismSpec:
         arc lengths at this radius. Without it the units are mixed as they are.
     extras : Mapping[str, Any]
         Anything else a plugin wants ``pmcal info`` to show.
+    family : MechanismFamily, optional
+        The family the mechanism belongs to: the same plugin builds a spec from family
+        parameters (radii, pair angles, stroke...), so a machine file may give those instead of
+        per-leg values (:func:`pmcal.read_machine`). The spec is the family's member for
+        ``family.values``.
+    workspace_bounds : tuple of (tuple of float, tuple of float), optional
+        ``(lower, upper)`` of the box of pose coordinates (m, rad) a :class:`pmcal.BoxWorkspace`
+        built for this spec is drawn in; it takes the place of the bounds the plugin passes to
+        :class:`~pmcal.BoxWorkspace` (or lets it pass none). A machine file's ``[workspace]``
+        table sets it.
     """
 
     name: str
@@ -263,6 +281,8 @@ class MechanismSpec:
     idle_freedoms: int = 0
     characteristic_length: float | None = None
     extras: Mapping[str, Any] = field(default_factory=dict)
+    family: MechanismFamily | None = None
+    workspace_bounds: tuple[tuple[float, ...], tuple[float, ...]] | None = None
 
     @property
     def leg_names(self) -> tuple[str, ...]:
@@ -273,3 +293,82 @@ class MechanismSpec:
     def pose_names(self) -> tuple[str, ...]:
         """Names of the pose coordinates, in order."""
         return tuple(c.name for c in self.pose)
+
+
+@dataclass(frozen=True)
+class FamilyParameter:
+    """A parameter of a mechanism family: a radius, an angle, a stroke (not a leg's parameter).
+
+    Parameters
+    ----------
+    name : str
+        The key in a machine file's ``[family]`` table and the keyword of ``MechanismFamily.build``.
+    unit : str
+        SI unit (``"m"``, ``"rad"``, ``"1"``).
+    value : float
+        Its value in the spec that carries the family.
+    description : str
+        One line saying what it is.
+    """
+
+    name: str
+    unit: str
+    value: float
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class MechanismFamily:
+    """How a plugin builds its mechanism from a few family parameters.
+
+    A plugin whose mechanisms differ only in size (base and platform radii, pair angles,
+    neutral height, stroke) states the family once: :attr:`build` returns the spec of any
+    member, and the registered spec carries the family with its own values. A machine file's
+    ``[family]`` table then gives those numbers instead of every leg's parameters.
+
+    Parameters
+    ----------
+    parameters : tuple of FamilyParameter
+        The family parameters with the registered spec's values.
+    build : callable
+        ``build(**values) -> MechanismSpec``, a module-level function (specs are pickled by
+        reference to it) taking every family parameter by name, in SI units. It returns a new
+        spec whose ``family`` is this family with those values.
+    description : str
+        One paragraph: which mechanisms the family describes and how the legs are placed.
+
+    Examples
+    --------
+    Building the member of another size::
+
+        spec = pmcal.get_mechanism("gough").family.spec(base_radius=0.67, platform_radius=0.29)
+    """
+
+    parameters: tuple[FamilyParameter, ...]
+    build: Callable[..., MechanismSpec]
+    description: str = ""
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Names of the family parameters, in order."""
+        return tuple(p.name for p in self.parameters)
+
+    @property
+    def values(self) -> dict[str, float]:
+        """The values of this member, by name."""
+        return {p.name: p.value for p in self.parameters}
+
+    def spec(self, **values: float) -> MechanismSpec:
+        """The member with ``values`` replacing this member's (the others unchanged).
+
+        Raises
+        ------
+        SpecError
+            On a name that is not a family parameter.
+        """
+        unknown = [name for name in values if name not in self.names]
+        if unknown:
+            from .exceptions import SpecError
+
+            raise SpecError(f"unknown family parameter(s) {unknown}; the family's are {list(self.names)}")
+        return self.build(**{**self.values, **{k: float(v) for k, v in values.items()}})

@@ -94,6 +94,10 @@ def validate_spec(spec: MechanismSpec, plugin: str = "<unknown>") -> None:
                     ) from None
                 if not math.isfinite(v):
                     raise SpecError(f"{where}, leg {data.name!r}: {label} value of {p!r} is not finite: {v}")
+        _check_limits(data, where, spec.leg.joint.unit)
+    bounds = getattr(spec, "workspace_bounds", None)
+    if bounds is not None and (len(bounds) != 2 or any(len(b) != len(pose) for b in bounds)):
+        raise SpecError(f"{where}: workspace_bounds must be (lower, upper), each with {len(pose)} values for {list(pose)}")
     if spec.home is not None and len(spec.home) != len(pose):
         raise SpecError(f"{where}: home pose has {len(spec.home)} values, the pose has {len(pose)} coordinates")
     if not callable(spec.workspace):
@@ -103,6 +107,19 @@ def validate_spec(spec: MechanismSpec, plugin: str = "<unknown>") -> None:
     check_workspace_signature(spec, plugin)
     _check_chain(spec, where)
     _check_ik(spec, where)
+
+
+def _check_limits(data, where: str, unit: str) -> None:
+    """A leg's joint limits are None or ``(min, max)`` with ``min < max`` (``-inf``/``inf`` allowed)."""
+    limits = getattr(data, "joint_limits", None)
+    if limits is None:
+        return
+    try:
+        lo, hi = (float(v) for v in limits)
+    except (TypeError, ValueError):
+        raise SpecError(f"{where}, leg {data.name!r}: joint_limits must be (min, max) in {unit}, got {limits!r}") from None
+    if not lo < hi:
+        raise SpecError(f"{where}, leg {data.name!r}: joint_limits (min, max) = ({lo}, {hi}) {unit} need min < max")
 
 
 def _check_chain(spec: MechanismSpec, where: str) -> None:

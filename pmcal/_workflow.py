@@ -74,12 +74,25 @@ def design_plan(model: KinematicModel, *, strategy: str | Strategy = "divide-and
     legs : ndarray of int, shape (N,)
         Leg index of each pose, -1 for common poses.
     commands : ndarray, shape (N, n_legs)
-        Joint commands of the (given) nominal model at the poses.
+        Joint commands of the (given) nominal model at the poses, within every leg's joint limits.
+
+    Raises
+    ------
+    WorkspaceError
+        When the usable workspace is empty; the message says which filter (reach, joint limits,
+        conditioning margin, assembly mode) removed how many candidates.
+    JointLimitError
+        When a designed pose would need a command outside a joint limit (a workspace that does
+        not filter by them): the plan is refused.
     """
+    from ._usability import check_commands
+
     work = _with_nominal(model, nominal)
     plan = CalibrationProtocol(work, strategy=strategy, poses_per_leg=poses_per_leg, criterion=criterion,
                                margin=margin, seed=seed).plan()
-    return plan.poses, plan.tags, work.inverse(plan.poses, work.nominal)
+    commands = work.inverse(plan.poses, work.nominal)
+    check_commands(work, commands, plan.poses, "the plan")
+    return plan.poses, plan.tags, commands
 
 
 def validate_measurements(model: KinematicModel, measurements: Measurements, *, strategy: str | Strategy = "divide-and-conquer",
@@ -127,8 +140,9 @@ def validate_measurements(model: KinematicModel, measurements: Measurements, *, 
     if not inside.all():
         # tolerance: measured poses scatter around designed ones by the real mechanism's errors
         ref = model.spec.home if model.spec.home is not None else ws.sample(1, np.random.default_rng(0))[0]
-        out = np.flatnonzero(~inside)
-        inside[out] = model.usable(measurements.poses[out], initial, CHECK_FRACTION * margin, reference=ref)
+        out = np.flatnonzero(~inside)  # the readings themselves were within the limits: do not test them again
+        inside[out] = model.usable(measurements.poses[out], initial, CHECK_FRACTION * margin, reference=ref,
+                                   joint_limits=False)
     if not inside.all():
         i = int(np.flatnonzero(~inside)[0])
         raise WorkspaceError(

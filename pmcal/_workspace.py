@@ -69,6 +69,8 @@ class WorkspaceContext:
         The spec's home pose.
     characteristic_length : float or None
         The spec's length homogenising the conditioning index (m).
+    joint_limits : ndarray, shape (n_legs, 2)
+        Each leg's joint limits ``[min, max]`` (the joint's SI unit; ``-inf``/``inf`` when open).
     """
 
     def __init__(self, model: KinematicModel, margin: float):
@@ -81,6 +83,7 @@ class WorkspaceContext:
         self.nominal = model.nominal
         self.home = model.spec.home
         self.characteristic_length = model.spec.characteristic_length
+        self.joint_limits = model.joint_limits
 
     def __repr__(self) -> str:
         return f"WorkspaceContext({self.name!r}, margin={self.margin:g})"
@@ -110,9 +113,13 @@ class WorkspaceContext:
 
     def usable(self, poses, params: ParameterSet | None = None, margin: float | None = None, reference=None, *,
                sign: float | None = None) -> np.ndarray:
-        """Mask of usable poses (reach, conditioning at least ``margin``, assembly mode), as the model's."""
+        """Mask of usable poses (reach, joint limits, conditioning at least ``margin``, assembly mode), as the model's."""
         return self._model.usable(poses, self._params(params), self.margin if margin is None else margin,
                                   reference, sign=sign)
+
+    def within_limits(self, q) -> np.ndarray:
+        """Mask ``(N,)`` of the rows of joint readings ``(N, n_legs)`` within every leg's joint limits."""
+        return self._model.within_limits(q)
 
 
 def _takes_context(fn: Callable) -> bool:
@@ -229,7 +236,8 @@ class BoxWorkspace(Workspace):
     """A box of pose coordinates, restricted to the poses that are usable for a model.
 
     The box is a product of intervals of the pose coordinates (position in m, orientation in
-    rad). A pose of the box is usable when every leg reaches it in the working mode, the
+    rad). A pose of the box is usable when every leg reaches it in the working mode with joint
+    commands within the legs' joint limits (:attr:`pmcal.LegData.joint_limits`), the
     conditioning index (:meth:`pmcal.KinematicModel.conditioning`, angle columns homogenised by
     the spec's ``characteristic_length``) is at least ``margin``, and its assembly mode is that
     of the ``reference`` pose (:meth:`pmcal.KinematicModel.usable`). Samples are drawn uniformly
@@ -239,16 +247,20 @@ class BoxWorkspace(Workspace):
         return pmcal.BoxWorkspace(model, lower=(-0.1, -0.1, -0.3), upper=(0.1, 0.1, 0.3), margin=margin)
 
     Subclasses may override :meth:`usable` (a mask over poses already inside the box),
-    :meth:`assembly_sign` and :meth:`conditioning` with faster or stricter tests (leg length
-    limits, joint angles); those are the extension points.
+    :meth:`assembly_sign` and :meth:`conditioning` with faster or stricter tests (collisions,
+    passive joint angles); those are the extension points. An override must keep the joint
+    limits (``self.model.within_limits(q)``); the compliance kit checks it.
+
+    When the spec has ``workspace_bounds`` (a machine file's ``[workspace]`` box), those are the
+    bounds, whatever the plugin passes: a machine of another size needs no new plugin.
 
     Parameters
     ----------
     model : pmcal.WorkspaceContext or pmcal.KinematicModel
         The workspace callback's context (or a model).
-    lower, upper : sequence of float
+    lower, upper : sequence of float, optional
         Bounds of the box, one per pose coordinate in the spec's order and units (m or rad);
-        inclusive.
+        inclusive. Default (and always, when it is set) the spec's ``workspace_bounds``.
     margin : float
         Minimum conditioning index, in ``[0, 1)``.
     params : pmcal.ParameterSet, optional
@@ -261,14 +273,15 @@ class BoxWorkspace(Workspace):
     ------
     WorkspaceError
         On bounds of the wrong count or not increasing, a margin outside ``[0, 1)``, or a
-        reference pose that is not usable (the message gives its conditioning index).
+        reference pose that is not usable (the message names the filter that removes it:
+        the box, reach, a joint limit, the conditioning margin or the assembly mode).
     """
 
     def __init__(
         self,
         model: KinematicModel | WorkspaceContext,
-        lower: Sequence[float],
-        upper: Sequence[float],
+        lower: Sequence[float] | None = None,
+        upper: Sequence[float] | None = None,
         margin: float = 0.0,
         *,
         params: ParameterSet | None = None,
@@ -281,6 +294,12 @@ class BoxWorkspace(Workspace):
         self.pose_names = tuple(model.pose_names)
         self.units = tuple(c.unit for c in model.spec.pose)
         self.params = model.nominal if params is None else params
+        bounds = getattr(model.spec, "workspace_bounds", None)
+        if bounds is not None:  # a machine file's box (or the plugin's own)
+            lower, upper = bounds
+        if lower is None or upper is None:
+            raise WorkspaceError(f"{self.name}: a BoxWorkspace needs lower and upper bounds (or the spec's "
+                                 "workspace_bounds)")
         self.lower = np.array(lower, dtype=float)
         self.upper = np.array(upper, dtype=float)
         m = len(self.pose_names)
@@ -302,11 +321,13 @@ class BoxWorkspace(Workspace):
         self._sign: float | None = None  # no assembly-mode test while the reference's sign is computed
         self._sign = self.assembly_sign(self.reference)
         if not self.contains(self.reference[None, :])[0]:
-            cond = float(self.conditioning(self.reference[None, :])[0])
+            if not self.in_box(self.reference)[0]:
+                why = "it lies outside the box"
+            else:
+                why = self.filter_counts(self.reference[None, :]).reason()
             raise WorkspaceError(
-                f"{self.name}: the reference pose {self.reference.tolist()} is not usable for margin "
-                f"{self.margin} (in the box: {bool(self.in_box(self.reference)[0])}, conditioning index "
-                f"{cond:.3g}); lower the margin or choose another reference pose"
+                f"{self.name}: the reference pose {self.reference.tolist()} (SI units) is not usable for margin "
+                f"{self.margin}: {why}; choose another reference pose (home) or change what removes it"
             )
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
@@ -363,6 +384,19 @@ class BoxWorkspace(Workspace):
         """Conditioning index (dimensionless, in ``[0, 1]``) at N poses."""
         return self.model.conditioning(self._as_poses(poses), self.params)
 
+    def filter_counts(self, poses):
+        """What each usability filter removes from poses of the box (:class:`pmcal._usability.FilterCounts`).
+
+        In turn: reach, joint limits, conditioning margin, assembly mode, and what a subclass's
+        own :meth:`usable` removes beyond them. Used to say why a workspace is empty.
+        """
+        from ._usability import count_filters
+
+        p = self._as_poses(poses)
+        own = None if type(self).usable is BoxWorkspace.usable else self.usable
+        return count_filters(self.model, p, self.params, self.margin, sign=self._sign, conditioning=self.conditioning,
+                             usable=own)
+
     def in_box(self, poses) -> np.ndarray:
         """Mask ``(N,)`` of poses inside the box (inclusive, 1e-12 relative tolerance)."""
         p = self._as_poses(poses)
@@ -389,7 +423,12 @@ class BoxWorkspace(Workspace):
 
     def _acceptance(self) -> float:
         if self._fraction is None:
-            self._fraction = max(self.usable_fraction(4096), 1e-3)
+            fraction = self.usable_fraction(4096)
+            if fraction == 0.0:  # rejection sampling would draw for ever: say which filter empties the box
+                pts = self._uniform_box(_halton(len(self.pose_names)).random(4096))
+                raise WorkspaceError(f"{self.name}: no usable pose in the box (margin {self.margin:g}) but the "
+                                     f"reference: {self.filter_counts(pts).summary()}")
+            self._fraction = max(fraction, 1e-3)
         return self._fraction
 
     def _filtered(self, n: int, draw, what: str) -> np.ndarray:
@@ -408,7 +447,8 @@ class BoxWorkspace(Workspace):
             have += good.shape[0]
             if have >= n:
                 return np.concatenate(chunks)[:n]
-        raise WorkspaceError(f"{self.name}: {what} found {have} of {n} usable poses (the workspace is almost empty)")
+        raise WorkspaceError(f"{self.name}: {what} found {have} of {n} usable poses (the workspace is almost empty; "
+                             f"last batch {self.filter_counts(cand).summary()})")
 
     def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """Exactly ``n`` poses drawn uniformly in the usable workspace, shape ``(n, m)``.
@@ -443,11 +483,12 @@ class BoxWorkspace(Workspace):
             ``type`` ("box"), ``bounds`` (``{coordinate: [lower, upper]}`` in m or rad),
             ``units``, ``margin``, ``conditioning`` (how the index is computed),
             ``characteristic_length`` (m, or None), ``reference`` (the pose fixing the assembly
-            mode) and ``usable_fraction`` (of the box, on 4096 Halton points).
+            mode), ``usable_fraction`` (of the box, on 4096 Halton points) and, when a leg has
+            any, ``joint_limits`` (``{leg: [min, max]}`` in the joint's SI unit).
         """
         names = self.pose_names
         homogenised = ", orientation columns divided by characteristic_length" if self.characteristic_length else ""
-        return {
+        return _with_limits(self.model, {
             "type": "box",
             "bounds": {n: [float(lo), float(hi)] for n, lo, hi in zip(names, self.lower, self.upper)},
             "units": dict(zip(names, self.units)),
@@ -456,7 +497,15 @@ class BoxWorkspace(Workspace):
             "characteristic_length": self.characteristic_length,
             "reference": self.reference.tolist(),
             "usable_fraction": round(self._acceptance(), 4),
-        }
+        })
+
+
+def _with_limits(model, description: dict[str, Any]) -> dict[str, Any]:
+    """``description`` with ``joint_limits`` (``{leg: [min, max]}``) when some leg has a finite one."""
+    limits = model.joint_limits
+    if np.isfinite(limits).any():
+        description["joint_limits"] = {leg: [float(lo), float(hi)] for leg, (lo, hi) in zip(model.legs, limits)}
+    return description
 
 
 def inscribed_radius(
@@ -548,8 +597,11 @@ def maximal_inscribed_disc(
     ss = np.linspace(span[0], span[1], coarse)
     rs = np.array([radius(s) for s in ss])
     if rs.max() <= 0:
+        from ._usability import count_filters
+
+        counts = count_filters(model, p0 + ss[:, None] * d, params, margin)
         raise WorkspaceError(
-            f"{model.name}: no usable pose on the symmetry axis for margin {margin}; lower the margin"
+            f"{model.name}: no usable pose on the symmetry axis for margin {margin}: {counts.summary()}"
         )
     i = int(np.argmax(rs))
     a, b = ss[max(i - 1, 0)], ss[min(i + 1, coarse - 1)]

@@ -23,6 +23,8 @@ __all__ = [
     "DataError",
     "MeasurementFileError",
     "ParameterFileError",
+    "JointLimitError",
+    "MachineFileError",
     "PmcalWarning",
     "PluginWarning",
     "SpecWarning",
@@ -135,6 +137,38 @@ class MeasurementFileError(DataError):
 
 class ParameterFileError(DataError):
     """A parameter file is malformed; the message names the file, leg and parameter."""
+
+
+class JointLimitError(UnreachablePoseError):
+    """A joint command lies outside the leg's joint limits (the simulator and the plan refuse it).
+
+    Attributes
+    ----------
+    leg : str
+        The leg whose command is out of range.
+    indices : numpy.ndarray
+        Indices of the offending poses in the array passed in.
+    """
+
+
+class MachineFileError(DataError):
+    """A machine file is malformed; the message names the file, the line and the key.
+
+    Attributes
+    ----------
+    path : str
+        The file.
+    line : int or None
+        The line of the offending key or table (1-based), or None when the key is missing.
+    key : str
+        The dotted key (``legs."3".Ax``, ``workspace.lower``).
+    """
+
+    def __init__(self, message: str, path: str = "", line: int | None = None, key: str = ""):
+        super().__init__(message)
+        self.path = path
+        self.line = line
+        self.key = key
 
 
 class PmcalWarning(UserWarning):

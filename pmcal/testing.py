@@ -169,7 +169,7 @@ def check_round_trip(mechanism, n: int = 200, tol: float = 1e-12) -> None:
 
 
 def check_workspace(mechanism, n: int = 500) -> None:
-    """Workspace samples are deterministic, contained, reachable and well conditioned.
+    """Workspace samples are deterministic, contained, reachable, within the joint limits and well conditioned.
 
     Well conditioned: every sample's conditioning index (:meth:`pmcal.KinematicModel.conditioning`)
     is at least the workspace's ``margin``, and every sample has the assembly mode of the first.
@@ -182,6 +182,12 @@ def check_workspace(mechanism, n: int = 500) -> None:
     assert a.shape == (n, model.n_pose), f"{model.name}: sample returned shape {a.shape}"
     assert ws.contains(a).all(), f"{model.name}: the workspace's own samples are not all contained"
     assert model.reachable(a, model.nominal).all(), f"{model.name}: some workspace samples are unreachable"
+    inside = model.within_limits(model.inverse(a, model.nominal))
+    assert inside.all(), (
+        f"{model.name}: {int((~inside).sum())} of {n} workspace samples need joint commands outside the legs' joint "
+        f"limits (e.g. pose {a[int(np.argmin(inside))].tolist()}); a workspace keeps only poses within them "
+        "(pmcal.BoxWorkspace and maximal_inscribed_disc do; a usable() override must too)"
+    )
     margin = float(getattr(ws, "margin", 0.0))
     measures = model.singularity(a, model.nominal)
     cond = measures["conditioning"]

@@ -8,11 +8,13 @@ import pmcal.hookspecs
 PUBLIC = sorted([
     'BoxWorkspace', 'COMMON', 'CRITERIA', 'CalibrationProtocol', 'CalibrationResult', 'ConvergenceError',
     'Coordinate', 'DataError', 'DesignCriterion', 'DesignResult', 'DesignScorer', 'DesignTask', 'DiscWorkspace',
-    'DivideAndConquer', 'DuplicateMechanismError', 'ESTIMATORS', 'Estimator', 'EstimatorFit', 'GaussNewton',
-    'IKBranch', 'IdentifiabilityError', 'IdentifiabilityReport', 'IdentificationResult', 'Joint',
+    'DivideAndConquer', 'DuplicateMechanismError', 'ESTIMATORS', 'Estimator', 'EstimatorFit', 'FamilyParameter',
+    'GaussNewton',
+    'IKBranch', 'IdentifiabilityError', 'IdentifiabilityReport', 'IdentificationResult', 'Joint', 'JointLimitError',
     'KinematicModel', 'KinematicsError', 'LegData', 'LegDerivatives', 'LegIdentifier', 'LegOutcome',
-    'LegTemplate', 'LevenbergMarquardt', 'MeasurementFileError', 'MeasurementSource', 'Measurements',
-    'MechanismSpec', 'MonteCarloResult', 'NoiseModel', 'NotFittedError', 'Parameter', 'ParameterFileError',
+    'LegTemplate', 'LevenbergMarquardt', 'Machine', 'MachineFileError', 'MeasurementFileError', 'MeasurementSource',
+    'Measurements', 'MechanismFamily', 'MechanismSpec', 'MonteCarloResult', 'NoiseModel', 'NotFittedError', 'Parameter',
+    'ParameterFileError',
     'ParameterSet', 'Plan', 'PluginError', 'PluginFailure', 'PluginInfo', 'PluginLoadError', 'PluginWarning',
     'PmcalError', 'PmcalWarning', 'PooledDivideAndConquer', 'Registry', 'STRATEGIES', 'SerialExecutor',
     'SpecError', 'SpecWarning', 'SpectralCriterion', 'Strategy', 'StrategyStatistics', 'Subproblem',
@@ -21,11 +23,12 @@ PUBLIC = sorted([
     'disturbed_parameters', 'error_sensitivity', 'evaluate_parameters', 'exchange_design', 'exhaustive_design',
     'get_criterion', 'get_estimator', 'get_mechanism', 'get_registry', 'get_strategy', 'hookimpl', 'hookspec',
     'identifiability', 'identify', 'identify_batch', 'identify_measurements', 'inscribed_radius',
-    'list_mechanisms', 'maximal_inscribed_disc', 'measurement_columns', 'mechanism_graph', 'mobility',
+    'list_mechanisms', 'machine_template', 'maximal_inscribed_disc', 'measurement_columns', 'mechanism_graph', 'mobility',
     'monte_carlo', 'naive_exchange_design', 'observability_indices', 'positioning_errors', 'predicted_covariance',
-    'predicted_error_map', 'predicted_errors', 'prediction_matrix', 'read_measurements', 'read_parameters',
+    'predicted_error_map', 'predicted_errors', 'prediction_matrix', 'read_machine', 'read_measurements',
+    'read_parameters',
     'register_criterion', 'register_estimator', 'register_strategy', 'run_simulation', 'validate_measurements',
-    'write_measurements', 'write_parameters', 'write_plan'
+    'write_machine_template', 'write_measurements', 'write_parameters', 'write_plan'
 ])
 
 

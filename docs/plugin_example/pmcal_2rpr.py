@@ -9,22 +9,12 @@ import numpy as np
 import sympy
 
 import pmcal
-from pmcal import Coordinate, IKBranch, Joint, LegData, LegTemplate, MechanismSpec, NoiseModel, Parameter
+from pmcal import Coordinate, LegData, MechanismSpec, NoiseModel
+from pmcal.legs import distance_leg
 
-x, y, q = sympy.symbols("x y q", real=True)
-Ax, Ay, rho0 = sympy.symbols("Ax Ay rho0", real=True)
-
-LEG = LegTemplate(
-    joint=Coordinate(q, "m", "extension read by the leg's linear encoder"),
-    parameters=(
-        Parameter(Ax, "m", "x of the base pivot A"),
-        Parameter(Ay, "m", "y of the base pivot A"),
-        Parameter(rho0, "m", "leg length at zero extension"),
-    ),
-    constraint=(x - Ax) ** 2 + (y - Ay) ** 2 - (rho0 + q) ** 2,
-    ik_branches=(IKBranch("positive length", solution=sympy.sqrt((x - Ax) ** 2 + (y - Ay) ** 2) - rho0),),
-    chain=(Joint("A", "R"), Joint("slider", "P", actuated=True), Joint("P", "R")),
-)
+x, y = sympy.symbols("x y", real=True)
+POSE = (Coordinate(x, "m", "end-effector x, base frame"), Coordinate(y, "m", "end-effector y, base frame"))
+LEG = distance_leg(POSE, chain="RPR", branch="positive length")  # (x - Ax)^2 + (y - Ay)^2 - (rho0 + q)^2
 
 
 def forward(qs, phis):
@@ -45,22 +35,14 @@ def workspace(context):
 
 
 SPEC = MechanismSpec(
-    name="planar-2rpr",
+    name="planar-2rpr", pose=POSE, leg=LEG, workspace=workspace, forward=forward,
     description="Planar 2-RPR point mechanism: two telescopic legs from base pivots A1, A2 to P = (x, y).",
-    pose=(Coordinate(x, "m", "end-effector x, base frame"), Coordinate(y, "m", "end-effector y, base frame")),
-    leg=LEG,
     legs=(
         LegData("1", {"Ax": -0.4, "Ay": 0.0, "rho0": 0.6}, {"Ax": -0.4013, "Ay": 0.0021, "rho0": 0.6008}),
         LegData("2", {"Ax": 0.4, "Ay": 0.0, "rho0": 0.6}, {"Ax": 0.3991, "Ay": -0.0012, "rho0": 0.5985}),
     ),
-    working_mode="positive length",
-    assembly_mode="P above the base line (to the left of A1 -> A2)",
-    workspace=workspace,
-    forward=forward,
-    home=(0.0, 0.6),
-    default_margin=0.3,
-    noise=NoiseModel(pose=1e-5, joint=1e-5),
-    idle_freedoms=1,
+    working_mode="positive length", assembly_mode="P above the base line (to the left of A1 -> A2)",
+    home=(0.0, 0.6), default_margin=0.3, noise=NoiseModel(pose=1e-5, joint=1e-5), idle_freedoms=1,
 )
 
 

@@ -44,8 +44,18 @@ Nominal geometry (SI units)
   (each leg turns by 30 deg about z, alternately clockwise and counter-clockwise);
 * neutral pose :data:`HOME` ``= (0, 0, Z0, 0, 0, 0)`` with ``Z0 = 0.6`` m; there every leg has
   the same length ``L0`` (about 0.664 m) and ``rho0 = L0`` so that ``q = 0`` at the neutral pose;
-* leg length limits ``[L0 - STROKE/2, L0 + STROKE/2]`` with a stroke ``STROKE = 0.3`` m,
-  stored in ``extras["leg_length_limits"]``.
+* joint limits ``q`` in ``[-STROKE/2, STROKE/2]`` with a stroke ``STROKE = 0.3`` m (the
+  framework's :attr:`pmcal.LegData.joint_limits`): leg lengths ``[L0 - STROKE/2, L0 + STROKE/2]``,
+  also shown in ``extras["leg_length_limits"]``.
+
+Family
+------
+:attr:`SPEC.family <pmcal.MechanismSpec.family>` builds the hexapod of any size with this
+layout from six numbers (SI units): ``base_radius``, ``platform_radius``, ``base_half_angle``
+and ``platform_half_angle`` (rad, half the angle between the two joints of a pair),
+``neutral_height`` and ``stroke`` (:func:`make_spec`). A member's box is the default one moved
+to its neutral height, its real parameters its nominal ones plus :data:`DISTURBANCES`. A machine
+file's ``[family]`` table gives these numbers (``pmcal machine init gough`` writes them).
 
 Default "real" parameters: the nominal ones plus :data:`DISTURBANCES`, one fixed draw of a
 normal distribution of standard deviation 1 mm on every joint coordinate and on ``rho0``
@@ -63,7 +73,7 @@ Usable workspace
 ----------------
 :class:`~pmcal_gough.GoughWorkspace`: the box ``|x|, |y| <= 0.1`` m,
 ``|z - Z0| <= 0.08`` m, ``|a|, |b|, |c| <= 0.25`` rad, restricted to poses with every leg
-length within its limits, the homogenised conditioning index (orientation columns of ``dq/dr``
+length within its limits (the joint limits), the homogenised conditioning index (orientation columns of ``dq/dr``
 divided by ``R_PLATFORM``) at least the margin, and the assembly mode of the neutral pose.
 Over the box the homogenised index lies between 0.204 and 0.322 (0.286 at the neutral pose;
 the framework's unhomogenised :meth:`~pmcal.KinematicModel.conditioning`, which mixes m and
@@ -80,18 +90,10 @@ import numpy as np
 import sympy
 
 import pmcal
-from pmcal import (
-    Coordinate,
-    IKBranch,
-    Joint,
-    LegData,
-    LegTemplate,
-    MechanismSpec,
-    NoiseModel,
-    Parameter,
-)
+from pmcal import Coordinate, FamilyParameter, MechanismFamily, MechanismSpec, NoiseModel
+from pmcal.geometry import rotation_rpy as rotation
+from pmcal.legs import distance_leg, symmetric_legs
 
-from ._rotation import rotation
 from ._workspace import GoughWorkspace
 
 __version__ = "0.1.0"
@@ -118,12 +120,13 @@ __all__ = [
     "GAIN_DISTURBANCES",
 ]
 
-# -- geometry (m, deg) --------------------------------------------------------------------------
+# -- geometry (m, rad; the angle constants in deg are for reading) -------------------------------
 R_BASE = 0.5  #: radius of the base joint circle (m)
 R_PLATFORM = 0.3  #: radius of the platform joint circle (m)
 Z0 = 0.6  #: height of the platform frame above the base frame at the neutral pose (m)
 STROKE = 0.3  #: total leg length stroke (m), centred on the neutral length
-HALF_PAIR_DEG = 15.0  #: half the angle between the two joints of a pair (deg)
+HALF_PAIR_DEG = 15.0  #: half the angle between the two joints of a pair (deg), base and platform
+HALF_PAIR = float(np.deg2rad(HALF_PAIR_DEG))  #: the same in rad
 BASE_PAIRS_DEG = (0.0, 120.0, 240.0)  #: centres of the base joint pairs (deg)
 #: Angles (deg) of the base joints of legs 1..6: each pair's centre -15, +15.
 BASE_ANGLES_DEG = tuple(t + s * HALF_PAIR_DEG for t in BASE_PAIRS_DEG for s in (-1.0, 1.0))
@@ -133,13 +136,23 @@ BASE_ANGLES_DEG = tuple(t + s * HALF_PAIR_DEG for t in BASE_PAIRS_DEG for s in (
 PLATFORM_ANGLES_DEG = tuple(
     t + s * (60.0 - HALF_PAIR_DEG) for t in BASE_PAIRS_DEG for s in (-1.0, 1.0)
 )
+
+
+def _neutral_length(base_radius: float, platform_radius: float, base_half_angle: float,
+                    platform_half_angle: float, neutral_height: float) -> float:
+    """Leg length (m) at the neutral pose: the joints are pi/3 - both half-angles apart in azimuth."""
+    t = np.pi / 3 - base_half_angle - platform_half_angle
+    return float(np.sqrt(base_radius**2 + platform_radius**2 - 2 * base_radius * platform_radius * np.cos(t)
+                         + neutral_height**2))
+
+
 #: Leg length at the neutral pose (m), the same for every leg: sqrt(R_BASE^2 + R_PLATFORM^2 -
 #: 2 R_BASE R_PLATFORM cos 30 deg + Z0^2), about 0.6635 m.
-L0 = float(
-    np.sqrt(R_BASE**2 + R_PLATFORM**2 - 2 * R_BASE * R_PLATFORM * np.cos(np.deg2rad(30.0)) + Z0**2)
-)
+L0 = _neutral_length(R_BASE, R_PLATFORM, HALF_PAIR, HALF_PAIR, Z0)
 HOME = (0.0, 0.0, Z0, 0.0, 0.0, 0.0)  #: neutral pose (m, m, m, rad, rad, rad)
 
+#: Half-widths of the workspace box about the neutral pose, (x, y, z, a, b, c) in (m, m, m, rad, rad, rad).
+_BOX_HALF = (0.1, 0.1, 0.08, 0.25, 0.25, 0.25)
 #: Box of the usable workspace, lower bounds of (x, y, z, a, b, c) in (m, m, m, rad, rad, rad).
 BOX_LOWER = (-0.1, -0.1, Z0 - 0.08, -0.25, -0.25, -0.25)
 #: Box of the usable workspace, upper bounds of (x, y, z, a, b, c) in (m, m, m, rad, rad, rad).
@@ -149,14 +162,10 @@ BOX_UPPER = (0.1, 0.1, Z0 + 0.08, 0.25, 0.25, 0.25)
 #: box, the strokes another 7.6 %; 92 % of the box is usable.
 DEFAULT_MARGIN = 0.22
 
-# -- symbols ------------------------------------------------------------------------------------
+# -- symbols and the leg ----------------------------------------------------------------------------
 x, y, z, a, b, c = sympy.symbols("x y z a b c", real=True)
 q = sympy.Symbol("q", real=True)
 Ax, Ay, Az, Bx, By, Bz, rho0, g = sympy.symbols("Ax Ay Az Bx By Bz rho0 g", real=True)
-
-_p = sympy.Matrix([x, y, z])
-_d = _p + rotation(a, b, c) * sympy.Matrix([Bx, By, Bz]) - sympy.Matrix([Ax, Ay, Az])
-_d2 = _d.dot(_d)  # squared leg length ||p + R B - A||^2 (m^2)
 
 _POSE = (
     Coordinate(x, "m", "platform position x, base frame"),
@@ -166,33 +175,6 @@ _POSE = (
     Coordinate(b, "rad", "pitch: about the fixed base y axis"),
     Coordinate(c, "rad", "yaw: about the fixed base z axis"),
 )
-
-_PARAMETERS = (
-    Parameter(Ax, "m", "x of the base universal joint A, base frame"),
-    Parameter(Ay, "m", "y of the base universal joint A, base frame"),
-    Parameter(Az, "m", "z of the base universal joint A, base frame"),
-    Parameter(Bx, "m", "x of the platform spherical joint B, platform frame"),
-    Parameter(By, "m", "y of the platform spherical joint B, platform frame"),
-    Parameter(Bz, "m", "z of the platform spherical joint B, platform frame"),
-    Parameter(rho0, "m", "leg length A-B at zero encoder reading: length = rho0 + q"),
-)
-_NAMES = tuple(p.name for p in _PARAMETERS)
-
-_CHAIN = (Joint("A", "U"), Joint("P", "P", actuated=True), Joint("B", "S"))
-
-
-def _on_circle(radius: float, angle_deg: float) -> tuple[float, float, float]:
-    t = np.deg2rad(angle_deg)
-    return (float(radius * np.cos(t)), float(radius * np.sin(t)), 0.0)
-
-
-#: Nominal parameters of legs "1".."6" without gain: Ax, Ay, Az, Bx, By, Bz, rho0 (m).
-NOMINAL_GEOMETRY: dict[str, dict[str, float]] = {
-    str(k + 1): dict(
-        zip(_NAMES, (*_on_circle(R_BASE, tb), *_on_circle(R_PLATFORM, tp), L0), strict=True)
-    )
-    for k, (tb, tp) in enumerate(zip(BASE_ANGLES_DEG, PLATFORM_ANGLES_DEG, strict=True))
-}
 
 #: Disturbances (m) of Ax, Ay, Az, Bx, By, Bz, rho0 of legs 1..6 in the default real mechanism:
 #: ``numpy.random.default_rng(20250613).normal(0, 1e-3, (6, 7))`` rounded to 1e-6 m.
@@ -217,7 +199,7 @@ NOISE = NoiseModel(pose=(1e-5, 1e-5, 1e-5, 1e-4, 1e-4, 1e-4), joint=1e-6)
 
 
 def workspace(context: pmcal.WorkspaceContext) -> GoughWorkspace:
-    """The usable workspace for the nominal parameters: the pose box filtered (module docstring).
+    """The usable workspace for the nominal parameters: the spec's pose box filtered (module docstring).
 
     Parameters
     ----------
@@ -225,104 +207,123 @@ def workspace(context: pmcal.WorkspaceContext) -> GoughWorkspace:
         Of a spec built by :func:`make_spec`; ``context.margin`` is the minimum homogenised
         conditioning index (dimensionless).
     """
-    extras = context.spec.extras
-    limits = extras["leg_length_limits"]
-    return GoughWorkspace(
-        context,
-        context.nominal,
-        extras["box_lower"],
-        extras["box_upper"],
-        [limits[leg] for leg in context.legs],
-        context.margin,
-        characteristic_length=extras["characteristic_length"],
-        reference=HOME,
-    )
+    return GoughWorkspace(context, margin=context.margin)
 
 
-def make_spec(gain: bool = False) -> MechanismSpec:
-    """Build the Gough-Stewart specification.
+_FAMILY = (  # name, unit, default, description
+    ("base_radius", "m", R_BASE, "radius of the base joint circle"),
+    ("platform_radius", "m", R_PLATFORM, "radius of the platform joint circle (also the characteristic length)"),
+    ("base_half_angle", "rad", HALF_PAIR, "half the angle between the two base joints of a pair (pairs at 0, 120, 240 deg)"),
+    ("platform_half_angle", "rad", HALF_PAIR, "half the angle between the two platform joints of a pair "
+                                              "(pairs at 60, 180, 300 deg)"),
+    ("neutral_height", "m", Z0, "height of the platform frame above the base frame at the neutral pose"),
+    ("stroke", "m", STROKE, "total stroke of every leg, centred on the neutral length: q in [-stroke/2, stroke/2]"),
+)
+
+
+def make_spec(gain: bool = False, *, base_radius: float = R_BASE, platform_radius: float = R_PLATFORM,
+              base_half_angle: float = HALF_PAIR, platform_half_angle: float = HALF_PAIR,
+              neutral_height: float = Z0, stroke: float = STROKE) -> MechanismSpec:
+    """Build the Gough-Stewart specification (any member of the family; SI units).
 
     Parameters
     ----------
     gain : bool, optional
         Add an encoder gain ``g`` (dimensionless, nominal 1) to every leg: leg length
         ``rho0 + g q``. The spec is then named ``"gough-gain"`` (not registered by default).
+    base_radius, platform_radius, base_half_angle, platform_half_angle, neutral_height, stroke : float
+        The family parameters (m, rad), see the module docstring; the defaults are the bundled
+        machine's.
 
     Returns
     -------
     MechanismSpec
         A new specification (its model is built and cached by :func:`pmcal.build_model`).
     """
-    length = rho0 + g * q if gain else rho0 + q
-    solution = (sympy.sqrt(_d2) - rho0) / g if gain else sympy.sqrt(_d2) - rho0
-    parameters: tuple[Parameter, ...] = _PARAMETERS
-    if gain:
-        parameters += (Parameter(g, "1", "encoder gain: leg length = rho0 + g q"),)
-    leg = LegTemplate(
-        joint=Coordinate(q, "m", "leg extension read by the linear encoder: leg length = rho0 + q"),
-        parameters=parameters,
-        constraint=_d2 - length**2,
-        ik_branches=(IKBranch("extended", solution=solution),),
-        chain=_CHAIN,
-    )
-    legs = []
-    for k, (name, nominal) in enumerate(NOMINAL_GEOMETRY.items()):
-        nom = dict(nominal)
-        real = {p: nom[p] + DISTURBANCES[k][i] for i, p in enumerate(_NAMES)}  # m
-        if gain:
-            nom["g"] = 1.0
-            real["g"] = 1.0 + GAIN_DISTURBANCES[k]
-        legs.append(LegData(name, nom, real))
+    values = dict(base_radius=float(base_radius), platform_radius=float(platform_radius),
+                  base_half_angle=float(base_half_angle), platform_half_angle=float(platform_half_angle),
+                  neutral_height=float(neutral_height), stroke=float(stroke))
+    z0, half = values["neutral_height"], values["stroke"] / 2
+    length = _neutral_length(base_radius, platform_radius, base_half_angle, platform_half_angle, z0)
+    leg = distance_leg(_POSE, rotation=rotation(a, b, c), chain="UPS", gain="g" if gain else None)
+    offsets = [(*d, GAIN_DISTURBANCES[k]) if gain else d for k, d in enumerate(DISTURBANCES)]
+    legs = symmetric_legs(leg, 3, pairs=True, base_radius=base_radius, platform_radius=platform_radius,
+                          base_half_angle=base_half_angle, platform_half_angle=platform_half_angle,
+                          values={"rho0": length, **({"g": 1.0} if gain else {})}, offsets=offsets,
+                          joint_limits=(-half, half))
+    home = (0.0, 0.0, z0, 0.0, 0.0, 0.0)
+    lower = tuple(h - w for h, w in zip(home, _BOX_HALF))
+    upper = tuple(h + w for h, w in zip(home, _BOX_HALF))
+    member = _member_gain if gain else _member
+    family = MechanismFamily(tuple(FamilyParameter(n, u, values[n], d) for n, u, _, d in _FAMILY), member,
+                             "6-UPS hexapods with joints in pairs on a base and a platform circle (module docstring)")
+    angles = [round(float(np.rad2deg(2 * np.pi * i / 3 + s * t)), 9)  # deg, as in BASE_ANGLES_DEG
+              for t in (base_half_angle, np.pi / 3 - platform_half_angle) for i in range(3) for s in (-1.0, 1.0)]
     return MechanismSpec(
         name="gough-gain" if gain else "gough",
         description=(
-            "6-UPS Gough-Stewart platform: base universal joints on a 0.5 m circle, platform "
-            "spherical joints on a 0.3 m circle, in pairs 30 deg apart; measured leg lengths; "
+            f"6-UPS Gough-Stewart platform: base universal joints on a {base_radius:g} m circle, platform "
+            f"spherical joints on a {platform_radius:g} m circle, in pairs; measured leg lengths; "
             "pose (x, y, z, a, b, c) with R = Rz(c) Ry(b) Rx(a)"
             + ("; with an encoder gain per leg." if gain else ".")
         ),
         pose=_POSE,
         leg=leg,
-        legs=tuple(legs),
+        legs=legs,
         working_mode="extended",
         assembly_mode=(
             "platform above the base: the assembly connected to the neutral pose "
-            "(x, y, z, a, b, c) = (0, 0, 0.6 m, 0, 0, 0)"
+            f"(x, y, z, a, b, c) = (0, 0, {z0:g} m, 0, 0, 0)"
         ),
         workspace=workspace,
         forward=None,
-        home=HOME,
+        home=home,
         default_margin=DEFAULT_MARGIN,
         noise=NOISE,
         spatial=True,
         idle_freedoms=0,
-        characteristic_length=R_PLATFORM,
+        characteristic_length=float(platform_radius),
         extras={
             "orientation": (
                 "R = Rz(c) Ry(b) Rx(a): roll a, pitch b, yaw c (rad) about the fixed base axes; "
                 "singular at b = +-pi/2"
             ),
             "measurement": "position and the three angles of the platform frame (6-DOF probe)",
-            "base_radius": R_BASE,
-            "platform_radius": R_PLATFORM,
-            "neutral_height": Z0,
-            "neutral_leg_length": L0,
-            "base_joint_angles_deg": list(BASE_ANGLES_DEG),
-            "platform_joint_angles_deg": list(PLATFORM_ANGLES_DEG),
-            "stroke": STROKE,
-            "leg_length_limits": {name: list(LENGTH_LIMITS) for name in NOMINAL_GEOMETRY},
-            "box_lower": list(BOX_LOWER),
-            "box_upper": list(BOX_UPPER),
-            "characteristic_length": R_PLATFORM,
+            "base_radius": float(base_radius),
+            "platform_radius": float(platform_radius),
+            "neutral_height": z0,
+            "neutral_leg_length": length,
+            "base_joint_angles_deg": angles[:6],
+            "platform_joint_angles_deg": angles[6:],
+            "stroke": values["stroke"],
+            "leg_length_limits": {d.name: [length - half, length + half] for d in legs},
+            "box_lower": list(lower),
+            "box_upper": list(upper),
+            "characteristic_length": float(platform_radius),
             "noise": "position 1e-5 m (laser tracker), orientation 1e-4 rad (6-DOF probe), "
             "leg length 1e-6 m (linear encoder)",
             "real_parameters": "nominal + fixed draws of sigma 1 mm (pmcal_gough.DISTURBANCES)"
             + (" and sigma 5e-4 on g (GAIN_DISTURBANCES)" if gain else ""),
         },
+        family=family,
+        workspace_bounds=(lower, upper),
     )
 
 
+def _member(**values: float) -> MechanismSpec:
+    """The family's build function: the hexapod of these family parameters (SI units)."""
+    return make_spec(False, **values)
+
+
+def _member_gain(**values: float) -> MechanismSpec:
+    """The family's build function of the variant with encoder gains."""
+    return make_spec(True, **values)
+
+
 SPEC = make_spec()
+
+#: Nominal parameters of legs "1".."6" without gain: Ax, Ay, Az, Bx, By, Bz, rho0 (m).
+NOMINAL_GEOMETRY: dict[str, dict[str, float]] = {d.name: dict(d.nominal) for d in SPEC.legs}
 
 
 @pmcal.hookimpl

@@ -5,7 +5,8 @@ rad, rad, rad). A pose of the box is *usable* when, for the parameters the works
 for (the nominal ones),
 
 * every leg reaches it in the working mode (always true for the closed-form UPS inverse),
-* every leg length ``rho0 + g q`` (m) lies within the leg's length limits ``[l_min, l_max]``,
+* every leg's joint reading ``q = (length - rho0) / g`` (m) lies within the leg's joint limits
+  (:attr:`pmcal.LegData.joint_limits`; the leg length ``rho0 + g q`` within the stroke),
 * the *homogenised* conditioning index is at least the margin, and
 * the assembly mode (sign of ``det df/dr``) is that of the neutral pose.
 
@@ -30,8 +31,7 @@ import numpy as np
 
 import pmcal
 from pmcal import WorkspaceError
-
-from ._rotation import rotation
+from pmcal.geometry import rotation_rpy as rotation
 
 if TYPE_CHECKING:  # pragma: no cover
     from pmcal import ParameterSet, WorkspaceContext
@@ -123,50 +123,57 @@ class GoughWorkspace(pmcal.BoxWorkspace):
     """A box of poses restricted to the usable ones (see the module docstring).
 
     A :class:`pmcal.BoxWorkspace` whose usability test is a closed-form numpy kernel of the UPS
-    legs and also enforces the leg length limits.
+    legs, with the framework's joint limits.
 
     Parameters
     ----------
     model : pmcal.WorkspaceContext
         The workspace callback's context (or a model) of the Gough-Stewart mechanism.
-    params : pmcal.ParameterSet
-        The parameters the workspace is built for (the nominal ones).
-    lower, upper : sequence of float
+    params : pmcal.ParameterSet, optional
+        The parameters the workspace is built for; default the nominal ones.
+    lower, upper : sequence of float, optional
         Bounds of the box, one per pose coordinate ``(x, y, z, a, b, c)`` in (m, m, m, rad, rad,
-        rad); inclusive.
-    length_limits : sequence of (float, float)
-        Per leg, the minimum and maximum leg length ``rho0 + g q`` (m).
-    margin : float
-        Minimum homogenised conditioning index, in ``[0, 1)``.
-    characteristic_length : float
-        ``L`` (m) dividing the orientation columns of ``G`` (the platform radius by default in
-        the plugin).
-    reference : sequence of float
-        A pose whose assembly mode every usable pose shares (the neutral pose).
+        rad); inclusive. Default (and always, when it is set) the spec's ``workspace_bounds``.
+    length_limits : sequence of (float, float), optional
+        Per leg, a minimum and maximum leg length ``rho0 + g q`` (m) enforced besides the joint
+        limits (the plugin states its strokes as joint limits and passes none).
+    margin : float, optional
+        Minimum homogenised conditioning index, in ``[0, 1)``; default the context's.
+    characteristic_length : float, optional
+        ``L`` (m) dividing the orientation columns of ``G``; default the spec's (the platform
+        radius in the plugin).
+    reference : sequence of float, optional
+        A pose whose assembly mode every usable pose shares; default the spec's home (the
+        neutral pose).
     """
 
     def __init__(
         self,
         model: WorkspaceContext,
-        params: ParameterSet,
-        lower: Sequence[float],
-        upper: Sequence[float],
-        length_limits: Sequence[tuple[float, float]],
-        margin: float,
-        characteristic_length: float,
-        reference: Sequence[float],
+        params: ParameterSet | None = None,
+        lower: Sequence[float] | None = None,
+        upper: Sequence[float] | None = None,
+        length_limits: Sequence[tuple[float, float]] | None = None,
+        margin: float | None = None,
+        characteristic_length: float | None = None,
+        reference: Sequence[float] | None = None,
     ):
-        self.length_limits = np.array(length_limits, dtype=float)
-        if self.length_limits.shape != (model.n_legs, 2):
+        params = model.nominal if params is None else params
+        self.length_limits = None if length_limits is None else np.array(length_limits, dtype=float)
+        if self.length_limits is not None and self.length_limits.shape != (model.n_legs, 2):
             raise WorkspaceError(
                 f"{model.name}: need (min, max) leg length limits (m) for {model.n_legs} legs"
             )
         self.legs = tuple(model.legs)
-        self.characteristic_length = float(characteristic_length)
+        length = model.spec.characteristic_length if characteristic_length is None else characteristic_length
+        self.characteristic_length = float(length or 1.0)
         names = model.parameter_names
         self._gain = params.array[:, names.index("g")] if "g" in names else np.ones(model.n_legs)
+        self._rho0 = params.array[:, names.index("rho0")]
         self._A = params.array[:, [names.index(n) for n in ("Ax", "Ay", "Az")]]
         self._B = params.array[:, [names.index(n) for n in ("Bx", "By", "Bz")]]
+        self._limits = np.array(model.joint_limits, dtype=float)
+        margin = getattr(model, "margin", 0.0) if margin is None else margin
         super().__init__(model, lower, upper, margin, params=params, reference=reference)
 
     # -- the predicate ---------------------------------------------------------------------------
@@ -226,11 +233,14 @@ class GoughWorkspace(pmcal.BoxWorkspace):
         return self._kinematics(self._as_poses(poses))[0]
 
     def usable(self, p: np.ndarray) -> np.ndarray:
-        """Mask of the usable poses among poses of the box (strokes, conditioning, mode)."""
+        """Mask of the usable poses among poses of the box (joint limits, conditioning, mode)."""
         lengths, G = self._kinematics(p)
-        lo, hi = self.length_limits[:, 0], self.length_limits[:, 1]
+        q = (lengths - self._rho0) / self._gain  # the joint readings of the closed-form inverse
+        lo, hi = self._limits[:, 0], self._limits[:, 1]
         with np.errstate(invalid="ignore"):
-            ok = np.all((lengths >= lo) & (lengths <= hi), axis=1) & np.isfinite(G).all(axis=(1, 2))
+            ok = np.all((q >= lo) & (q <= hi), axis=1) & np.isfinite(G).all(axis=(1, 2))
+            if self.length_limits is not None:
+                ok &= np.all((lengths >= self.length_limits[:, 0]) & (lengths <= self.length_limits[:, 1]), axis=1)
         sub = np.flatnonzero(ok)  # conditioning and mode only where the strokes allow
         if sub.size:
             Gs = G[sub]
@@ -243,8 +253,13 @@ class GoughWorkspace(pmcal.BoxWorkspace):
     def describe(self) -> dict[str, Any]:
         """JSON-ready description: the box of :meth:`pmcal.BoxWorkspace.describe` and the leg limits.
 
-        The leg length limits are under ``leg_length_limits`` (``{leg: [min, max]}`` in m).
+        The leg length limits are under ``leg_length_limits`` (``{leg: [min, max]}`` in m): the
+        joint limits as leg lengths ``rho0 + g q`` (and within ``length_limits`` when given).
         """
         out = super().describe()
-        out["leg_length_limits"] = {leg: [float(lo), float(hi)] for leg, (lo, hi) in zip(self.legs, self.length_limits)}
+        lengths = self._rho0[:, None] + self._gain[:, None] * self._limits
+        if self.length_limits is not None:
+            lengths = np.column_stack([np.maximum(lengths[:, 0], self.length_limits[:, 0]),
+                                       np.minimum(lengths[:, 1], self.length_limits[:, 1])])
+        out["leg_length_limits"] = {leg: [float(lo), float(hi)] for leg, (lo, hi) in zip(self.legs, lengths)}
         return out

@@ -22,6 +22,12 @@ and the conditioning index (inverse condition number of ``dq/dr``) stays at or a
 (default 0.3; 0 gives the strict singularity-free MIW).
 
 Default data: Table 2 of the paper, nominal and "real" (disturbed) values.
+
+Family: :attr:`SPEC.family <pmcal.MechanismSpec.family>` builds the symmetric 5R of any size
+from ``crank`` (l), ``link`` (L) and ``half_distance`` (the base joints at ``x = -+d``), all in
+m (:func:`make_spec`); a member of another size carries the paper's manufacturing errors (Table 2
+real minus nominal) as its real values. The workspace is searched along the axis up to 1.08
+times the reach ``l + L``.
 """
 
 from __future__ import annotations
@@ -30,40 +36,20 @@ import numpy as np
 import sympy
 
 import pmcal
-from pmcal import Coordinate, IKBranch, Joint, LegData, LegTemplate, MechanismSpec, NoiseModel, Parameter
+from pmcal import Coordinate, FamilyParameter, LegData, MechanismFamily, MechanismSpec, NoiseModel
+from pmcal.legs import rr_dyad
 
 __version__ = "0.1.0"
 
 x, y = sympy.symbols("x y", real=True)
 q = sympy.Symbol("q", real=True)
 l, L, Ax, Ay, k, gamma = sympy.symbols("l L Ax Ay k gamma", real=True)
+POSE = (Coordinate(x, "m", "end-effector x, base frame"), Coordinate(y, "m", "end-effector y, base frame"))
 
-theta = k * q + gamma  # Eq. 9
-constraint = (x - l * sympy.cos(theta) - Ax) ** 2 + (y - l * sympy.sin(theta) - Ay) ** 2 - L**2  # Eq. 11
-
-# Closed-form IK, elbows out: theta = atan2(y-Ay, x-Ax) - sign(Ax) * acos((d^2 + l^2 - L^2) / (2 l d)).
-_d2 = (x - Ax) ** 2 + (y - Ay) ** 2
-_alpha = sympy.acos((_d2 + l**2 - L**2) / (2 * l * sympy.sqrt(_d2)))
-_theta_out = sympy.atan2(y - Ay, x - Ax) - sympy.sign(Ax) * _alpha
-_theta_in = sympy.atan2(y - Ay, x - Ax) + sympy.sign(Ax) * _alpha
-
-LEG = LegTemplate(
-    joint=Coordinate(q, "rad", "encoder reading psi of the crank's motor"),
-    parameters=(
-        Parameter(l, "m", "length of the driven crank (A to elbow B)"),
-        Parameter(L, "m", "length of the distal link (elbow B to end effector P)"),
-        Parameter(Ax, "m", "x of the base joint A"),
-        Parameter(Ay, "m", "y of the base joint A"),
-        Parameter(k, "1", "encoder gain: theta = k q + gamma"),
-        Parameter(gamma, "rad", "encoder offset: theta = k q + gamma"),
-    ),
-    constraint=constraint,
-    ik_branches=(
-        IKBranch("elbows out", solution=(_theta_out - gamma) / k),
-        IKBranch("elbows in", solution=(_theta_in - gamma) / k),
-    ),
-    chain=(Joint("A", "R", actuated=True), Joint("B", "R"), Joint("P", "R")),
-)
+#: The leg, Eq. 9 and Eq. 11; IK closed form, elbows out:
+#: theta = atan2(y-Ay, x-Ax) - sign(Ax) * acos((d^2 + l^2 - L^2) / (2 l d)).
+LEG = rr_dyad(POSE)
+constraint = LEG.constraint
 
 # Table 2 of the paper (SI units). Leg 2's encoder counts the other way: k = -1, gamma = pi.
 NOMINAL = {
@@ -95,35 +81,50 @@ def forward(qs: np.ndarray, phis: list[np.ndarray]) -> np.ndarray:
 
 def workspace(context: pmcal.WorkspaceContext) -> pmcal.DiscWorkspace:
     """The MIW for the nominal parameters: the largest usable disc centred on x = 0."""
-    return pmcal.maximal_inscribed_disc(context, context.nominal, context.margin, axis_point=(0.0, 0.0), span=(0.05, 2.0))
+    reach = max(d.nominal["l"] + d.nominal["L"] for d in context.spec.legs)  # of the spec, not a calibration
+    span = (0.05, 2.0 * reach / 1.85)  # (0.05, 2.0) m for the paper's 5R
+    return pmcal.maximal_inscribed_disc(context, context.nominal, context.margin, axis_point=(0.0, 0.0), span=span)
 
 
-SPEC = MechanismSpec(
-    name="planar-5r",
-    description=(
-        "Planar 5R symmetric parallel mechanism (Durango et al. 2010, Table 2): two driven "
-        "cranks on base joints A1, A2 and a distal dyad meeting at the end effector P = (x, y)."
-    ),
-    pose=(
-        Coordinate(x, "m", "end-effector x, base frame"),
-        Coordinate(y, "m", "end-effector y, base frame"),
-    ),
-    leg=LEG,
-    legs=(
-        LegData("1", NOMINAL["1"], REAL["1"]),
-        LegData("2", NOMINAL["2"], REAL["2"]),
-    ),
-    working_mode="elbows out",
-    assembly_mode="end effector above the elbows (P to the left of B1 -> B2)",
-    workspace=workspace,
-    forward=forward,
-    home=(0.0, 1.2),
-    default_margin=0.3,
-    noise=NoiseModel(pose=1e-4, joint=1e-4),
-    spatial=False,
-    idle_freedoms=1,
-    extras={"reference": "Durango et al. 2010, Eq. 9, Eq. 11, Table 2"},
-)
+_FAMILY = (("crank", "m", 0.75, "length l of the driven cranks"), ("link", "m", 1.1, "length L of the distal links"),
+           ("half_distance", "m", 0.5, "half the distance between the base joints, at x = -d and x = d"))
+
+
+def make_spec(crank: float = 0.75, link: float = 1.1, half_distance: float = 0.5) -> MechanismSpec:
+    """The symmetric 5R with these lengths (m); the defaults are the paper's (Table 2)."""
+    values = {"crank": float(crank), "link": float(link), "half_distance": float(half_distance)}
+    legs = []
+    for name, side, gain, offset in (("1", -1.0, 1.0, 0.0), ("2", 1.0, -1.0, float(np.pi))):
+        nominal = {"l": values["crank"], "L": values["link"], "Ax": side * values["half_distance"], "Ay": 0.0,
+                   "k": gain, "gamma": offset}
+        paper = nominal == NOMINAL[name]
+        real = REAL[name] if paper else {p: v + REAL[name][p] - NOMINAL[name][p] for p, v in nominal.items()}
+        legs.append(LegData(name, nominal, real))
+    return MechanismSpec(
+        name="planar-5r",
+        description=(
+            "Planar 5R symmetric parallel mechanism (Durango et al. 2010, Table 2): two driven "
+            "cranks on base joints A1, A2 and a distal dyad meeting at the end effector P = (x, y)."
+        ),
+        pose=POSE,
+        leg=LEG,
+        legs=tuple(legs),
+        working_mode="elbows out",
+        assembly_mode="end effector above the elbows (P to the left of B1 -> B2)",
+        workspace=workspace,
+        forward=forward,
+        home=(0.0, 1.2 * (values["crank"] + values["link"]) / 1.85),
+        default_margin=0.3,
+        noise=NoiseModel(pose=1e-4, joint=1e-4),
+        spatial=False,
+        idle_freedoms=1,
+        extras={"reference": "Durango et al. 2010, Eq. 9, Eq. 11, Table 2"},
+        family=MechanismFamily(tuple(FamilyParameter(n, u, values[n], d) for n, u, _, d in _FAMILY), make_spec,
+                               "symmetric planar 5R mechanisms: base joints at x = -+d, cranks l, distal links L"),
+    )
+
+
+SPEC = make_spec()
 
 
 @pmcal.hookimpl

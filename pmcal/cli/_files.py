@@ -17,12 +17,11 @@ from pathlib import Path
 import numpy as np
 
 from .._io import read_measurements, read_parameters, write_parameters, write_plan
-from .._registry import build_model
 from .._types import NoiseModel
 from .._workflow import design_plan, evaluate_parameters, identify_measurements, predicted_error_map
 from ..exceptions import DataError
 from ._choices import add_criterion, add_method, add_strategy
-from ._model_args import add_mechanism_arguments, model_from
+from ._model_args import add_mechanism_arguments, model_from, sigmas
 
 _UNITS = "All quantities are SI units: lengths in metres (m), angles in radians (rad)."
 
@@ -60,8 +59,9 @@ def register(sub) -> None:
     p.add_argument("--weighted", action="store_true", help="errors-in-variables weighted least squares")
     p.add_argument("--pooled", action="store_true", help="divide and conquer: every leg uses every row")
     p.add_argument("--nominal", metavar="FILE", help="parameter JSON file to start from (default: the plugin's nominal)")
-    p.add_argument("--sigma-pose", type=float, default=None, metavar="S",
-                   help="standard deviation of each measured pose coordinate (m or rad); default the plugin's")
+    p.add_argument("--sigma-pose", default=None, metavar="S[,S...]",
+                   help="standard deviation of each measured pose coordinate (m or rad): one for all, or one per "
+                        "coordinate, comma-separated; default the plugin's (or the machine file's)")
     p.add_argument("--sigma-joint", type=float, default=None, metavar="S",
                    help="standard deviation of each joint reading (rad or m); default the plugin's")
     p.add_argument("--margin", type=float, default=None, metavar="M",
@@ -110,12 +110,11 @@ def cmd_design(args: argparse.Namespace) -> int:
 def _noise(model, args) -> NoiseModel | None:
     if args.sigma_pose is None and args.sigma_joint is None:
         return None
-    for name, v in (("--sigma-pose", args.sigma_pose), ("--sigma-joint", args.sigma_joint)):
-        if v is not None and not (np.isfinite(v) and v > 0):
-            raise DataError(f"{name} must be a positive number (SI units), got {v}")
+    if args.sigma_joint is not None and not (np.isfinite(args.sigma_joint) and args.sigma_joint > 0):
+        raise DataError(f"--sigma-joint must be a positive number (SI units), got {args.sigma_joint}")
     base = model.spec.noise
-    return NoiseModel(pose=base.pose if args.sigma_pose is None else args.sigma_pose,
-                      joint=base.joint if args.sigma_joint is None else args.sigma_joint)
+    pose = base.pose if args.sigma_pose is None else sigmas(args.sigma_pose, "--sigma-pose", model, positive=True)
+    return NoiseModel(pose=pose, joint=base.joint if args.sigma_joint is None else args.sigma_joint)
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
@@ -184,7 +183,7 @@ def _plot(directory: str, model, grid, err) -> str | None:
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     """Evaluate a calibrated parameter file."""
-    model = build_model(args.mechanism)
+    model = model_from(args)
     params, cov = read_parameters(args.params, model)
     meas = read_measurements(args.measurements, model) if args.measurements else None
     doc = evaluate_parameters(model, params, cov, measurements=meas, margin=args.margin, n=args.points)

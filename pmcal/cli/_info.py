@@ -5,9 +5,12 @@ from __future__ import annotations
 import argparse
 import json
 
+import numpy as np
+
+from .._machine import Machine
 from .._registry import build_model, get_registry
 from .._structure import mobility
-from ._model_args import add_mechanism_arguments
+from ._model_args import add_mechanism_arguments, machine_from
 
 
 def register(sub) -> None:
@@ -18,7 +21,8 @@ def register(sub) -> None:
     p = sub.add_parser(
         "info",
         help="describe a mechanism: legs, parameters (SI units), pose coordinates, workspace, modes",
-        description="Describe a mechanism. Lengths in metres, angles in radians.",
+        description="Describe a mechanism (with --machine, the machine file's one, resolved). Lengths in metres, "
+                    "angles in radians.",
     )
     add_mechanism_arguments(p, fix=False)
     p.add_argument("--margin", type=float, default=None, help="conditioning margin of the usable workspace")
@@ -50,9 +54,9 @@ def cmd_list(args: argparse.Namespace) -> int:
     return 0
 
 
-def describe(name: str, margin: float | None = None) -> dict:
-    """Everything ``pmcal info`` shows, as a dict."""
-    model = build_model(name)
+def describe(name: str, margin: float | None = None, machine: Machine | None = None) -> dict:
+    """Everything ``pmcal info`` shows, as a dict (for ``machine``, its spec and a ``machine`` entry)."""
+    model = build_model(machine.spec if machine is not None else name)
     spec = model.spec
     info = get_registry().provider(name)
     ws = model.workspace(margin)
@@ -66,8 +70,12 @@ def describe(name: str, margin: float | None = None) -> dict:
             if p.name in model.fixed:
                 entry["fixed"] = True
             params.append(entry)
-        legs.append({"leg": leg, "parameters": params})
-    return {
+        entry = {"leg": leg, "parameters": params}
+        lo, hi = model.joint_limits[k]
+        if np.isfinite([lo, hi]).any():
+            entry["joint_limits"] = [float(lo), float(hi)]
+        legs.append(entry)
+    out = {
         "mechanism": spec.name,
         "plugin": info.plugin,
         "version": info.version,
@@ -83,17 +91,38 @@ def describe(name: str, margin: float | None = None) -> dict:
         "mobility": mobility(spec) if spec.leg.chain else None,
         "workspace": ws.describe(),
         "noise": {"pose": spec.noise.pose, "joint": spec.noise.joint},
+        "home": None if spec.home is None else list(spec.home),
+        "margin": spec.default_margin,
     }
+    family = getattr(spec, "family", None)
+    if family is not None:
+        out["family"] = [{"name": p.name, "unit": p.unit, "value": p.value, "description": p.description}
+                         for p in family.parameters]
+    if machine is not None:
+        out["machine"] = machine.to_dict()
+    return out
 
 
 def cmd_info(args: argparse.Namespace) -> int:
     """Print a mechanism's description."""
-    d = describe(args.mechanism, args.margin)
+    machine = machine_from(args)
+    d = describe(args.mechanism, args.margin, machine)
     if args.json:
         print(json.dumps(d, indent=2))
         return 0
     print(f"{d['mechanism']} (plugin {d['plugin']} {d['version']})")
     print(f"  {d['description']}")
+    if machine is not None:
+        m = d["machine"]
+        print(f"  machine file: {m['file']}" + (f": {m['description']}" if m["description"] else ""))
+        if m["family"] is not None:
+            print("  built from the family: " + ", ".join(f"{k} {v:g}" for k, v in m["family"].items()) + "  (SI units)")
+        if m["setup"]:
+            print(f"  measurement setup [setup]: {', '.join(m['setup'])} (passed through)")
+    elif "family" in d:
+        print("  family parameters (a machine file's [family]): "
+              + ", ".join(f"{p['name']} {p['value']:g} [{p['unit']}]" for p in d["family"]))
+    print(f"  home: {d['home']}; conditioning margin: {d['margin']}")
     print("  pose coordinates: " + ", ".join(f"{c['name']} [{c['unit']}]" for c in d["pose"]))
     print(f"  joint reading: {d['joint']['name']} [{d['joint']['unit']}]: {d['joint']['description']}")
     print(f"  leg constraint: {d['constraint']}")
@@ -103,7 +132,9 @@ def cmd_info(args: argparse.Namespace) -> int:
     ws = d["workspace"]
     print("  usable workspace: " + ", ".join(f"{k} {v}" for k, v in ws.items()) + "  (SI units)")
     for leg in d["legs"]:
-        print(f"  leg {leg['leg']}:")
+        limits = leg.get("joint_limits")
+        print(f"  leg {leg['leg']}:" + (f" joint limits [{limits[0]:g}, {limits[1]:g}] {d['joint']['unit']}" if limits
+                                       else ""))
         for p in leg["parameters"]:
             real = f"  real {p['real']:.6g}" if "real" in p else ""
             fixed = "  (fixed: not identified)" if p.get("fixed") else ""

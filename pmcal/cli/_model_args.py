@@ -1,26 +1,68 @@
-"""The mechanism argument shared by the commands, with ``--fix``."""
+"""The mechanism argument shared by the commands, with ``--machine`` and ``--fix``."""
 
 from __future__ import annotations
 
 import argparse
+import math
 
+from .._machine import Machine, read_machine
 from .._model import KinematicModel
 from .._registry import build_model
+from ..exceptions import DataError
+
+MACHINE_HELP = ("machine file (TOML, SI units: m, rad) of the physical machine: nominal parameters per leg or family "
+                "parameters, real ones for simulation, joint limits, workspace box, home, margin, noise, fixed "
+                "parameters; `pmcal machine init MECH -o FILE` writes a template")
 
 
-def add_mechanism_arguments(p: argparse.ArgumentParser, *, fix: bool = True) -> None:
-    """The positional ``mechanism`` and, for commands that identify or design, ``--fix``."""
+def add_mechanism_arguments(p: argparse.ArgumentParser, *, fix: bool = True, machine: bool = True) -> None:
+    """The positional ``mechanism``, ``--machine`` and, for commands that identify or design, ``--fix``."""
     p.add_argument("mechanism", help="registered mechanism name (see `pmcal list`)")
+    if machine:
+        p.add_argument("--machine", default=None, metavar="FILE", help=MACHINE_HELP)
     if fix:
         p.add_argument("--fix", default=None, metavar="NAMES",
                        help="comma-separated parameter names held at their nominal values in every leg (not "
-                            "identified, no variance); '' identifies every parameter; default: the plugin's fixed ones")
+                            "identified, no variance); '' identifies every parameter; default: the plugin's fixed ones "
+                            "(or the machine file's)")
+
+
+def machine_from(args: argparse.Namespace) -> Machine | None:
+    """The ``--machine`` file read for the command's mechanism (once per command), or None."""
+    path = getattr(args, "machine", None)
+    if path is None:
+        return None
+    if getattr(args, "_machine", None) is None:
+        args._machine = read_machine(path, mechanism=args.mechanism)
+    return args._machine
 
 
 def model_from(args: argparse.Namespace) -> KinematicModel:
-    """The registered mechanism's model, with the ``--fix`` parameters held fixed."""
-    model = build_model(args.mechanism)
+    """The mechanism's model (the ``--machine`` file's spec if given), with the ``--fix`` parameters held fixed."""
+    machine = machine_from(args)
+    model = build_model(machine.spec if machine is not None else args.mechanism)
     fix = getattr(args, "fix", None)
     if fix is not None:
         model = model.with_fixed([n.strip() for n in fix.split(",") if n.strip()])
     return model
+
+
+def sigmas(text: str, option: str, model: KinematicModel, *, positive: bool = False) -> float | tuple[float, ...]:
+    """Standard deviations of the pose coordinates from ``"S"`` or ``"S1,...,Sm"`` (one per coordinate).
+
+    Raises
+    ------
+    DataError
+        Naming the option, the coordinates and their units, when the text is not that.
+    """
+    units = ", ".join(f"{c.name} [{c.unit}]" for c in model.spec.pose)
+    try:
+        values = tuple(float(v) for v in str(text).split(","))
+    except ValueError:
+        values = ()
+    low = (lambda v: v <= 0) if positive else (lambda v: v < 0)
+    if len(values) not in (1, model.n_pose) or not all(math.isfinite(v) and not low(v) for v in values):
+        sign = "> 0" if positive else ">= 0"
+        raise DataError(f"{option} {text!r}: give one standard deviation {sign} for every pose coordinate or "
+                        f"{model.n_pose} comma-separated ones, for {units} (SI units)")
+    return values[0] if len(values) == 1 else values

@@ -26,7 +26,7 @@ from .._studies import real_parameters, run_simulation, stated_noise
 from .._types import NoiseModel
 from ..exceptions import DataError
 from ._choices import add_criterion, add_method, add_strategy
-from ._model_args import add_mechanism_arguments, model_from
+from ._model_args import add_mechanism_arguments, model_from, sigmas
 
 __all__ = ["register", "cmd_simulate", "cmd_compare", "cmd_demo", "format_summary", "format_compare"]
 _DEMO_MECHANISM = "planar-5r"
@@ -47,8 +47,16 @@ def _common(p: argparse.ArgumentParser, *, strategy: bool) -> None:
                    help="seed of every random draw: candidate poses, noise, real parameters (default: 0)")
     p.add_argument("--noise", type=float, default=None, metavar="SIGMA",
                    help="standard deviation of the measurement noise, the same for every pose coordinate "
-                        "(m or rad) and joint reading (rad or m, as the joint); default: the plugin's noise model. With 0 the "
-                        "measurements are exact and the plugin's noise model is stated for covariances")
+                        "(m or rad) and joint reading (rad or m, as the joint); default: the plugin's noise model (or "
+                        "the machine file's). With 0 the measurements are exact and the plugin's noise model is stated "
+                        "for covariances")
+    p.add_argument("--noise-pose", default=None, metavar="S[,S...]",
+                   help="standard deviation of the measured pose coordinates: one for all, or one per coordinate, "
+                        "comma-separated (m for positions, rad for angles; e.g. 1e-5,1e-5,1e-5,1e-4,1e-4,1e-4); "
+                        "overrides --noise for the pose")
+    p.add_argument("--noise-joint", type=float, default=None, metavar="S",
+                   help="standard deviation of the joint readings (the joint's unit, m or rad); overrides --noise "
+                        "for the joints")
     p.add_argument("--margin", type=float, default=None, metavar="M",
                    help="conditioning margin of the usable workspace, in [0, 1) (default: the plugin's)")
     p.add_argument("--weighted", action="store_true",
@@ -118,12 +126,22 @@ def register(sub) -> None:
 
 
 # -- shared pieces -----------------------------------------------------------------------------
-def _noise(model: KinematicModel, sigma: float | None) -> NoiseModel:
-    if sigma is None:
-        return model.spec.noise
-    if not math.isfinite(sigma) or sigma < 0:
-        raise DataError(f"--noise must be a finite standard deviation >= 0 (m, rad), got {sigma}")
-    return NoiseModel(pose=float(sigma), joint=float(sigma))
+def _noise(model: KinematicModel, args: argparse.Namespace) -> NoiseModel:
+    """The true noise: the spec's (a machine file's), ``--noise`` for all, then ``--noise-pose``/``--noise-joint``."""
+    sigma = args.noise
+    noise = model.spec.noise
+    if sigma is not None:
+        if not math.isfinite(sigma) or sigma < 0:
+            raise DataError(f"--noise must be a finite standard deviation >= 0 (m, rad), got {sigma}")
+        noise = NoiseModel(pose=float(sigma), joint=float(sigma))
+    pose, joint = getattr(args, "noise_pose", None), getattr(args, "noise_joint", None)
+    if joint is not None and not (math.isfinite(joint) and joint >= 0):
+        raise DataError(f"--noise-joint must be a finite standard deviation >= 0 ({model.spec.leg.joint.unit}), "
+                        f"got {joint}")
+    if pose is not None or joint is not None:
+        noise = NoiseModel(pose=noise.pose if pose is None else sigmas(pose, "--noise-pose", model),
+                           joint=noise.joint if joint is None else float(joint))
+    return noise
 
 
 def _noise_dict(noise: NoiseModel) -> dict[str, Any]:
@@ -256,7 +274,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     """Calibrate a virtual mechanism and print the summary (or JSON)."""
     model = model_from(args)
     _check_counts(model, args.poses_per_leg)
-    noise = _noise(model, args.noise)
+    noise = _noise(model, args)
     real, real_info = real_parameters(model, args.real_sigma, args.seed)
     strategies = list(COMPARED) if args.strategy == "both" else [args.strategy]
     if args.write_measurements is not None and len(strategies) != 1:
@@ -361,7 +379,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     _check_counts(model, args.poses_per_leg)
     if args.trials < 2:
         raise DataError(f"--trials must be at least 2 to estimate a spread, got {args.trials}")
-    noise = _noise(model, args.noise)
+    noise = _noise(model, args)
     if stated_noise(model, noise) is not noise:
         raise DataError("compare needs a positive --noise (m, rad): without noise there is no spread to compare")
     if args.real_sigma is not None and (not math.isfinite(args.real_sigma) or args.real_sigma < 0):

@@ -7,7 +7,9 @@ pivots ``A_k`` to platform pivots ``B_k``, whose coordinates ``(bx, by)`` are gi
 platform frame. Compared with the 2-RPR of :doc:`plot_write_a_plugin`, three things change (see
 the :doc:`plugin guide </plugin_guide>`): the usable workspace is a box of positions *and*
 angles (:class:`pmcal.BoxWorkspace`), the conditioning index needs a characteristic length to
-compare metres with radians, and the noise is stated per pose coordinate.
+compare metres with radians, and the noise is stated per pose coordinate. The leg is
+:func:`pmcal.legs.distance_leg` with the platform's rotation :func:`pmcal.geometry.rotation_2d`,
+and :func:`pmcal.legs.symmetric_legs` places the three legs by the 3-fold symmetry.
 """
 
 import matplotlib.pyplot as plt
@@ -16,38 +18,18 @@ import sympy
 
 import pmcal
 import pmcal.testing
-from pmcal import Coordinate, IKBranch, Joint, LegData, LegTemplate, MechanismSpec, NoiseModel, Parameter
+from pmcal import Coordinate, MechanismSpec, NoiseModel
+from pmcal.geometry import rotation_2d
+from pmcal.legs import distance_leg, symmetric_legs
 
-x, y, phi, q = sympy.symbols("x y phi q", real=True)
-Ax, Ay, bx, by, rho0 = sympy.symbols("Ax Ay bx by rho0", real=True)
-Bx = x + sympy.cos(phi) * bx - sympy.sin(phi) * by  # platform pivot in the base frame
-By = y + sympy.sin(phi) * bx + sympy.cos(phi) * by
-
-LEG = LegTemplate(
-    joint=Coordinate(q, "m", "extension read by the leg's linear encoder: length rho0 + q"),
-    parameters=(
-        Parameter(Ax, "m", "x of the base pivot A, base frame"),
-        Parameter(Ay, "m", "y of the base pivot A, base frame"),
-        Parameter(bx, "m", "x of the platform pivot B, platform frame"),
-        Parameter(by, "m", "y of the platform pivot B, platform frame"),
-        Parameter(rho0, "m", "leg length at zero extension"),
-    ),
-    constraint=(Bx - Ax) ** 2 + (By - Ay) ** 2 - (rho0 + q) ** 2,
-    ik_branches=(IKBranch("positive length", solution=sympy.sqrt((Bx - Ax) ** 2 + (By - Ay) ** 2) - rho0),),
-    chain=(Joint("A", "R"), Joint("slider", "P", actuated=True), Joint("B", "R")),
-)
-
-
-def legs():
-    """Base pivots on a 0.5 m circle, platform pivots on a 0.1 m circle; "real" ones a few mm off."""
-    rng = np.random.default_rng(2)
-    out = []
-    for k, a in enumerate(np.deg2rad([90.0, 210.0, 330.0])):
-        c, s = np.cos(a), np.sin(a)
-        nominal = {"Ax": 0.5 * c, "Ay": 0.5 * s, "bx": 0.1 * c, "by": 0.1 * s, "rho0": 0.3}
-        real = {name: v + float(rng.normal(0.0, 2e-3)) for name, v in nominal.items()}
-        out.append(LegData(str(k + 1), nominal, real))
-    return tuple(out)
+x, y, phi = sympy.symbols("x y phi", real=True)
+POSE = (Coordinate(x, "m", "platform x"), Coordinate(y, "m", "platform y"), Coordinate(phi, "rad", "platform orientation"))
+# A telescopic leg from the base pivot (Ax, Ay) to the platform pivot (x, y) + R(phi) (bx, by): the constraint
+# ||(x, y) + R(phi) (bx, by) - (Ax, Ay)||^2 - (rho0 + q)^2 = 0 and its closed-form inverse, parameters Ax, Ay, bx, by, rho0.
+LEG = distance_leg(POSE, rotation=rotation_2d(phi), point="b", chain="RPR", branch="positive length")
+# Base pivots on a 0.5 m circle, platform pivots on a 0.1 m circle, at 90, 210 and 330 deg; "real" ones a few mm off.
+LEGS = symmetric_legs(LEG, 3, start=np.pi / 2, base_radius=0.5, platform_radius=0.1, point="b", values={"rho0": 0.3},
+                      offsets=np.random.default_rng(2).normal(0.0, 2e-3, (3, 5)))
 
 
 def workspace(context):
@@ -58,10 +40,9 @@ def workspace(context):
 SPEC = MechanismSpec(
     name="planar-3rpr",
     description="Planar 3-RPR: three telescopic legs, pose (x, y, phi) of the platform.",
-    pose=(Coordinate(x, "m", "platform x"), Coordinate(y, "m", "platform y"),
-          Coordinate(phi, "rad", "platform orientation")),
+    pose=POSE,
     leg=LEG,
-    legs=legs(),
+    legs=LEGS,
     working_mode="positive length",
     assembly_mode="that of home (platform turned counter-clockwise)",
     workspace=workspace,

@@ -1,0 +1,104 @@
+"""Rotation matrices for plugin authors, as sympy matrices (leg models) or numpy arrays (fast kernels).
+
+Convention
+----------
+Rotations are active and right-handed, angles in radians. A point ``u`` given in the platform
+frame is at ``p + R u`` in the base frame.
+
+* :func:`rotation_x`, :func:`rotation_y`, :func:`rotation_z`: the elementary rotations
+  ``Rx(t)``, ``Ry(t)``, ``Rz(t)`` about the base axes;
+* :func:`rotation_rpy` ``(a, b, c) = Rz(c) Ry(b) Rx(a)``: roll ``a`` about the fixed base x
+  axis, then pitch ``b`` about the fixed y axis, then yaw ``c`` about the fixed z axis (the same
+  matrix as the intrinsic z-y'-x'' sequence yaw, pitch, roll); singular at ``b = +-pi/2``;
+* :func:`rotation_2d` ``(t)``: the planar rotation by ``t``, ``[[cos t, -sin t], [sin t, cos t]]``.
+
+Every function takes ``module=sympy`` (the default: a ``sympy.Matrix`` of expressions, for a
+:class:`pmcal.LegTemplate` constraint) or ``module=numpy`` (arrays broadcast together, result of
+shape ``(..., 3, 3)`` or ``(..., 2, 2)``, for a vectorised workspace kernel), so the two never
+disagree::
+
+    from pmcal.geometry import rotation_rpy
+
+    R = rotation_rpy(a, b, c)                       # sympy symbols -> 3 x 3 sympy.Matrix
+    Rn = rotation_rpy(poses[:, 3], poses[:, 4], poses[:, 5], module=numpy)   # (N, 3, 3)
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import sympy
+
+__all__ = ["rotation_x", "rotation_y", "rotation_z", "rotation_rpy", "rotation_2d"]
+
+
+def _matrix(rows: list[list[Any]], module) -> Any:
+    if module is sympy:
+        return sympy.Matrix(rows)
+    return np.stack([np.stack(np.broadcast_arrays(*row), axis=-1) for row in rows], axis=-2)
+
+
+def _cs(t, module) -> tuple[Any, Any, Any, Any]:
+    one = 1 if module is sympy else np.ones_like(np.asarray(t, dtype=float))
+    return module.cos(t), module.sin(t), one, 0 * one
+
+
+def rotation_x(t, module=sympy):
+    """``Rx(t)``: rotation by ``t`` (rad) about the x axis.
+
+    Parameters
+    ----------
+    t : sympy.Expr or array_like
+    module : module, optional
+        ``sympy`` (default) or ``numpy``.
+    """
+    c, s, one, zero = _cs(t, module)
+    return _matrix([[one, zero, zero], [zero, c, -s], [zero, s, c]], module)
+
+
+def rotation_y(t, module=sympy):
+    """``Ry(t)``: rotation by ``t`` (rad) about the y axis (parameters as :func:`rotation_x`)."""
+    c, s, one, zero = _cs(t, module)
+    return _matrix([[c, zero, s], [zero, one, zero], [-s, zero, c]], module)
+
+
+def rotation_z(t, module=sympy):
+    """``Rz(t)``: rotation by ``t`` (rad) about the z axis (parameters as :func:`rotation_x`)."""
+    c, s, one, zero = _cs(t, module)
+    return _matrix([[c, -s, zero], [s, c, zero], [zero, zero, one]], module)
+
+
+def rotation_rpy(a, b, c, module=sympy):
+    """``R = Rz(c) Ry(b) Rx(a)``: roll ``a``, pitch ``b``, yaw ``c`` (rad) about the fixed base axes.
+
+    Parameters
+    ----------
+    a, b, c : sympy.Expr or array_like
+        Roll, pitch and yaw (rad).
+    module : module, optional
+        ``sympy`` (default) for a 3 x 3 ``sympy.Matrix``, or ``numpy`` for an array of shape
+        ``(..., 3, 3)``.
+    """
+    ca, sa = module.cos(a), module.sin(a)
+    cb, sb = module.cos(b), module.sin(b)
+    cc, sc = module.cos(c), module.sin(c)
+    rows = [
+        [cc * cb, cc * sb * sa - sc * ca, cc * sb * ca + sc * sa],
+        [sc * cb, sc * sb * sa + cc * ca, sc * sb * ca - cc * sa],
+        [-sb, cb * sa, cb * ca],
+    ]
+    return _matrix(rows, module)
+
+
+def rotation_2d(t, module=sympy):
+    """The planar rotation by ``t`` (rad): ``[[cos t, -sin t], [sin t, cos t]]``.
+
+    Parameters
+    ----------
+    t : sympy.Expr or array_like
+    module : module, optional
+        ``sympy`` (default) for a 2 x 2 ``sympy.Matrix``, or ``numpy`` for ``(..., 2, 2)``.
+    """
+    c, s = module.cos(t), module.sin(t)
+    return _matrix([[c, -s], [s, c]], module)
