@@ -94,6 +94,11 @@ def _write_cli_reference(app) -> None:
         title = f"``pmcal {name}``"
         out.write(f".. _cli-{name}:\n\n{title}\n{'-' * len(title)}\n\n")
         block(p.format_help())
+        nested = [a for a in p._actions if isinstance(a, argparse._SubParsersAction)]
+        for action, q in (nested[0].choices.items() if nested else ()):  # pmcal machine init
+            title = f"``pmcal {name} {action}``"
+            out.write(f".. _cli-{name}-{action}:\n\n{title}\n{'~' * len(title)}\n\n")
+            block(q.format_help())
     target = HERE / "generated_cli" / "commands.rst"
     target.parent.mkdir(exist_ok=True)
     text = out.getvalue()

@@ -123,7 +123,8 @@ def _key_lines(text: str) -> dict[tuple[str, ...], int]:
         header = _HEADER.match(line)
         if header:
             table = _split_key(header.group(1))
-            lines.setdefault(table, number)
+            for i in range(1, len(table) + 1):  # [legs."1"] defines the table legs too
+                lines.setdefault(table[:i], number)
             continue
         key = _KEY.match(line)
         if key:
@@ -135,7 +136,8 @@ def _key_lines(text: str) -> dict[tuple[str, ...], int]:
 
 
 def _dotted(path: Sequence[str]) -> str:
-    return ".".join(p if re.fullmatch(_BARE, p) else json.dumps(p) for p in path)
+    """``legs."3".Ax``: leg names (all digits) and keys that are not bare are quoted, as in the file."""
+    return ".".join(p if re.fullmatch(_BARE, p) and not p.isdigit() else json.dumps(p) for p in path)
 
 
 class _Reader:
@@ -383,14 +385,15 @@ def read_machine(path: str | os.PathLike, *, mechanism: str | None = None, spec:
     if "family" in doc:
         spec, family_values = _family(r, spec, doc)
     changes: dict[str, Any] = {}
-    legs = _legs(r, spec, doc)
+    leg = _fixed(r, spec, doc["fixed"]) if "fixed" in doc else spec.leg
+    if leg is not spec.leg:
+        changes["leg"] = leg
+    legs = _legs(r, spec, doc, {p.name for p in leg.parameters if p.fixed})
     for key, attribute, fn in (("home", "home", _home), ("margin", "default_margin", _margin),
                                ("characteristic_length", "characteristic_length", _length),
                                ("working_mode", "working_mode", _working_mode), ("noise", "noise", _noise)):
         if key in doc:
             changes[attribute] = fn(r, spec, doc[key])
-    if "fixed" in doc:
-        changes["leg"] = _fixed(r, spec, doc["fixed"])
     if legs != spec.legs:
         changes["legs"] = legs
         if "legs" in doc and any(a.nominal != b.nominal for a, b in zip(legs, spec.legs)):
@@ -454,7 +457,7 @@ def _per_leg(r: _Reader, path: list[str], table: Any, spec: MechanismSpec) -> di
     return table
 
 
-def _legs(r: _Reader, spec: MechanismSpec, doc: dict) -> tuple[LegData, ...]:
+def _legs(r: _Reader, spec: MechanismSpec, doc: dict, fixed: set[str]) -> tuple[LegData, ...]:
     legs = list(spec.legs)
     if "legs" in doc:
         table = _per_leg(r, ["legs"], doc["legs"], spec)
@@ -465,13 +468,13 @@ def _legs(r: _Reader, spec: MechanismSpec, doc: dict) -> tuple[LegData, ...]:
                 real = {p: nominal[p] + (float(real[p]) - float(d.nominal[p])) for p in nominal}
             legs[k] = dataclasses.replace(d, nominal=nominal, real=real)
     if "real" in doc:
-        legs = _real(r, spec, doc["real"], legs)
+        legs = _real(r, spec, doc["real"], legs, fixed)
     if "joint_limits" in doc:
         legs = _limits(r, spec, doc["joint_limits"], legs)
     return tuple(legs)
 
 
-def _real(r: _Reader, spec: MechanismSpec, value: Any, legs: list[LegData]) -> list[LegData]:
+def _real(r: _Reader, spec: MechanismSpec, value: Any, legs: list[LegData], fixed: set[str]) -> list[LegData]:
     table = r.table(["real"], value)
     r.keys(["real"], table, ["sigma", "seed", "legs"], "[real]")
     if "legs" in table and ("sigma" in table or "seed" in table):
@@ -491,8 +494,8 @@ def _real(r: _Reader, spec: MechanismSpec, value: Any, legs: list[LegData]) -> l
         raise r.error(["real", "seed"], f"must be a non-negative integer (the seed of the draw), got {_kind(seed)}")
     rng = np.random.default_rng(np.random.SeedSequence(seed))
     names = spec.leg.parameter_names
-    fixed = np.array([p.fixed for p in spec.leg.parameters])
-    draw = rng.normal(size=(len(legs), len(names))) * sigma * ~fixed  # fixed parameters are known exactly
+    free = np.array([p not in fixed for p in names])
+    draw = rng.normal(size=(len(legs), len(names))) * sigma * free  # fixed parameters are known exactly
     return [dataclasses.replace(d, real={p: float(d.nominal[p]) + float(draw[k, j]) for j, p in enumerate(names)})
             for k, d in enumerate(legs)]
 

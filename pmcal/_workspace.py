@@ -112,10 +112,10 @@ class WorkspaceContext:
         return self._model.assembly_sign(pose, self._params(params))
 
     def usable(self, poses, params: ParameterSet | None = None, margin: float | None = None, reference=None, *,
-               sign: float | None = None) -> np.ndarray:
+               sign: float | None = None, joint_limits: bool = True) -> np.ndarray:
         """Mask of usable poses (reach, joint limits, conditioning at least ``margin``, assembly mode), as the model's."""
         return self._model.usable(poses, self._params(params), self.margin if margin is None else margin,
-                                  reference, sign=sign)
+                                  reference, sign=sign, joint_limits=joint_limits)
 
     def within_limits(self, q) -> np.ndarray:
         """Mask ``(N,)`` of the rows of joint readings ``(N, n_legs)`` within every leg's joint limits."""

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import ast
+import io
 import re
 import sys
+import tokenize
 from pathlib import Path
 
 import pytest
@@ -86,3 +89,36 @@ def test_the_docs_name_no_local_paths():
             continue
         text = path.read_text(encoding="utf-8")
         assert "/tmp/" not in text and "/work/" not in text, f"{path.name} names a local path"
+
+
+def code_lines(path: Path) -> int:
+    """Lines of a Python file holding code: not blank, not only a comment, not part of a docstring.
+
+    Counted with ``tokenize`` (the lines any token other than a comment or a line break touches)
+    minus the lines of the module, class and function docstrings found with ``ast``.
+    """
+    text = Path(path).read_text(encoding="utf-8")
+    docstrings: set[int] = set()
+    for node in ast.walk(ast.parse(text)):
+        if isinstance(node, ast.Module | ast.ClassDef | ast.FunctionDef | ast.AsyncFunctionDef) and node.body:
+            first = node.body[0]
+            if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant) and isinstance(first.value.value, str):
+                docstrings.update(range(first.lineno, (first.end_lineno or first.lineno) + 1))
+    skip = {tokenize.COMMENT, tokenize.NL, tokenize.NEWLINE, tokenize.INDENT, tokenize.DEDENT, tokenize.ENCODING,
+            tokenize.ENDMARKER}
+    lines: set[int] = set()
+    for tok in tokenize.generate_tokens(io.StringIO(text).readline):
+        if tok.type not in skip:
+            lines.update(range(tok.start[0], tok.end[0] + 1))
+    return len(lines - docstrings)
+
+
+def test_code_lines_counts_code_only(tmp_path):
+    path = tmp_path / "m.py"
+    path.write_text('"""Doc\n\nstring."""\n\n# comment\nimport os  # trailing\n\n\ndef f(\n    a,\n):\n'
+                    '    """Doc."""\n    s = """not a\n    docstring"""\n    return a\n')
+    assert code_lines(path) == 7  # import, def f( / a, / ):, s = (two lines), return
+
+
+def test_the_guide_example_plugin_is_at_most_40_code_lines():
+    assert code_lines(EXAMPLE / "pmcal_2rpr.py") <= 40

@@ -49,7 +49,8 @@ POSE = (Coordinate(x, "m", "end-effector x, base frame"), Coordinate(y, "m", "en
 #: The leg, Eq. 9 and Eq. 11; IK closed form, elbows out:
 #: theta = atan2(y-Ay, x-Ax) - sign(Ax) * acos((d^2 + l^2 - L^2) / (2 l d)).
 LEG = rr_dyad(POSE)
-constraint = LEG.constraint
+theta = k * q + gamma  # Eq. 9
+constraint = LEG.constraint  # Eq. 11
 
 # Table 2 of the paper (SI units). Leg 2's encoder counts the other way: k = -1, gamma = pi.
 NOMINAL = {
