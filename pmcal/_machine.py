@@ -137,7 +137,11 @@ def _key_lines(text: str) -> dict[tuple[str, ...], int]:
 
 def _dotted(path: Sequence[str]) -> str:
     """``legs."3".Ax``: leg names (all digits) and keys that are not bare are quoted, as in the file."""
-    return ".".join(p if re.fullmatch(_BARE, p) and not p.isdigit() else json.dumps(p) for p in path)
+    def part(p: str) -> str:
+        key, index = re.fullmatch(r"(.*?)((?:\[\d+\])?)", p, re.S).groups()  # type: ignore[union-attr]
+        return (key if re.fullmatch(_BARE, key) and not key.isdigit() else json.dumps(key)) + index
+
+    return ".".join(part(p) for p in path)
 
 
 class _Reader:
@@ -148,7 +152,7 @@ class _Reader:
         self.lines = _key_lines(text)
 
     def line(self, path: Sequence[str]) -> int | None:
-        path = tuple(path)
+        path = tuple(re.sub(r"\[\d+\]$", "", p) for p in path)  # home[2]: the line of home
         while path:
             if path in self.lines:
                 return self.lines[path]

@@ -484,7 +484,8 @@ class BoxWorkspace(Workspace):
             ``units``, ``margin``, ``conditioning`` (how the index is computed),
             ``characteristic_length`` (m, or None), ``reference`` (the pose fixing the assembly
             mode), ``usable_fraction`` (of the box, on 4096 Halton points) and, when a leg has
-            any, ``joint_limits`` (``{leg: [min, max]}`` in the joint's SI unit).
+            any, ``joint_limits`` (``{leg: [min, max]}`` in the joint's SI unit, None for an
+            open side).
         """
         names = self.pose_names
         homogenised = ", orientation columns divided by characteristic_length" if self.characteristic_length else ""
@@ -501,10 +502,11 @@ class BoxWorkspace(Workspace):
 
 
 def _with_limits(model, description: dict[str, Any]) -> dict[str, Any]:
-    """``description`` with ``joint_limits`` (``{leg: [min, max]}``) when some leg has a finite one."""
+    """``description`` with ``joint_limits`` (``{leg: [min, max]}``, None for an open side) when some leg has one."""
     limits = model.joint_limits
     if np.isfinite(limits).any():
-        description["joint_limits"] = {leg: [float(lo), float(hi)] for leg, (lo, hi) in zip(model.legs, limits)}
+        description["joint_limits"] = {leg: [float(v) if np.isfinite(v) else None for v in row]
+                                       for leg, row in zip(model.legs, limits)}
     return description
 
 

@@ -8,6 +8,7 @@ import pmcal
 from pmcal._io import write_measurements
 from pmcal._pipeline import CalibrationProtocol
 from pmcal._simulation import VirtualMechanism
+from pmcal.cli import main
 
 
 @pytest.fixture(scope="session")
@@ -28,3 +29,18 @@ def csv_path(tmp_path, model5r, run5r):
     path = tmp_path / "meas.csv"
     write_measurements(path, model5r, run5r.measurements)
     return path
+
+
+@pytest.fixture()
+def cli_fails(capsys):
+    """``cli_fails(argv, *needles)``: the command exits with status 2 and one stderr line holding every needle."""
+
+    def run(argv, *needles) -> str:
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1, err
+        for needle in needles:
+            assert needle in err, (needle, err)
+        return err
+
+    return run

@@ -25,14 +25,6 @@ def _edit(path, lineno: int, column: str, value: str) -> None:
     path.write_text("\n".join(lines) + "\n")
 
 
-def _fails(capsys, argv, *needles) -> str:
-    assert main(argv) == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1, err
-    for needle in needles:
-        assert needle in err, (needle, err)
-    return err
-
 
 def test_identify_round_trip_through_files(tmp_path, capsys, csv_path, model5r, run5r):
     out = tmp_path / "cal.json"
@@ -76,50 +68,50 @@ def test_help_states_si_units(capsys):
         assert "SI units" in text and "metres (m)" in text and "radians (rad)" in text
 
 
-def test_missing_column(tmp_path, capsys, csv_path):
+def test_missing_column(tmp_path, capsys, csv_path, cli_fails):
     lines = csv_path.read_text().splitlines()
     h = _header_line(csv_path)
     csv_path.write_text("\n".join(s if i < h - 1 else ",".join(s.split(",")[:4]) for i, s in enumerate(lines)))
-    _fails(capsys, ["identify", "planar-5r", str(csv_path), "-o", str(tmp_path / "o.json")],
+    cli_fails(["identify", "planar-5r", str(csv_path), "-o", str(tmp_path / "o.json")],
            str(csv_path), f"line {h}", "missing column(s) ['q2']")
 
 
-def test_duplicate_column(tmp_path, capsys, csv_path):
+def test_duplicate_column(tmp_path, capsys, csv_path, cli_fails):
     h = _header_line(csv_path)
     _edit(csv_path, h, "q2", "x")
-    _fails(capsys, ["identify", "planar-5r", str(csv_path), "-o", str(tmp_path / "o.json")],
+    cli_fails(["identify", "planar-5r", str(csv_path), "-o", str(tmp_path / "o.json")],
            f"line {h}, column 5", "duplicate column 'x'")
 
 
-def test_unknown_leg(tmp_path, capsys, csv_path):
+def test_unknown_leg(tmp_path, capsys, csv_path, cli_fails):
     line = _header_line(csv_path) + 1
     _edit(csv_path, line, "leg", "3")
-    _fails(capsys, ["identify", "planar-5r", str(csv_path), "-o", str(tmp_path / "o.json")],
+    cli_fails(["identify", "planar-5r", str(csv_path), "-o", str(tmp_path / "o.json")],
            f"line {line}, column 1", "unknown leg '3'")
 
 
 @pytest.mark.parametrize("cell", ["0.1.2", "nan", "inf"])
-def test_bad_cells(tmp_path, capsys, csv_path, cell):
+def test_bad_cells(tmp_path, capsys, csv_path, cell, cli_fails):
     line = _header_line(csv_path) + 7
     _edit(csv_path, line, "q2", cell)
-    _fails(capsys, ["identify", "planar-5r", str(csv_path), "-o", str(tmp_path / "o.json")],
+    cli_fails(["identify", "planar-5r", str(csv_path), "-o", str(tmp_path / "o.json")],
            f"line {line}, column 5 ('q2')")
 
 
-def test_empty_file(tmp_path, capsys):
+def test_empty_file(tmp_path, capsys, cli_fails):
     path = tmp_path / "empty.csv"
     path.write_text("# nothing measured yet\n")
-    _fails(capsys, ["identify", "planar-5r", str(path), "-o", str(tmp_path / "o.json")], str(path), "no header row")
+    cli_fails(["identify", "planar-5r", str(path), "-o", str(tmp_path / "o.json")], str(path), "no header row")
 
 
-def test_pose_outside_workspace(tmp_path, capsys, csv_path):
+def test_pose_outside_workspace(tmp_path, capsys, csv_path, cli_fails):
     line = _header_line(csv_path) + 2
     _edit(csv_path, line, "y", "2.5")
-    _fails(capsys, ["identify", "planar-5r", str(csv_path), "-o", str(tmp_path / "o.json")],
+    cli_fails(["identify", "planar-5r", str(csv_path), "-o", str(tmp_path / "o.json")],
            f"line {line}", "outside the usable workspace")
 
 
-def test_pose_a_leg_cannot_reach(tmp_path, capsys, csv_path, model5r):
+def test_pose_a_leg_cannot_reach(tmp_path, capsys, csv_path, model5r, cli_fails):
     meas = read_measurements(csv_path, model5r)
     inside = meas.subset(np.flatnonzero(model5r.workspace().contains(meas.poses)))
     path = tmp_path / "inside.csv"
@@ -127,48 +119,48 @@ def test_pose_a_leg_cannot_reach(tmp_path, capsys, csv_path, model5r):
     first = _header_line(path) + 1
     nominal = tmp_path / "short.json"
     write_parameters(nominal, model5r, model5r.nominal.with_leg(1, [0.3, 0.3, 0.5, 0.0, -1.0, np.pi]))
-    _fails(capsys, ["identify", "planar-5r", str(path), "--nominal", str(nominal), "-o", str(tmp_path / "o.json")],
+    cli_fails(["identify", "planar-5r", str(path), "--nominal", str(nominal), "-o", str(tmp_path / "o.json")],
            f"line {first}", "leg '2'", "cannot reach")
 
 
-def test_fewer_poses_than_parameters(tmp_path, capsys, csv_path):
+def test_fewer_poses_than_parameters(tmp_path, capsys, csv_path, cli_fails):
     lines = csv_path.read_text().splitlines()
     h = _header_line(csv_path)
     kept = [s for i, s in enumerate(lines, 1) if i <= h or not s.startswith("2,")] + \
            [s for s in lines if s.startswith("2,")][:4]
     csv_path.write_text("\n".join(kept) + "\n")
-    _fails(capsys, ["identify", "planar-5r", str(csv_path), "-o", str(tmp_path / "o.json")],
+    cli_fails(["identify", "planar-5r", str(csv_path), "-o", str(tmp_path / "o.json")],
            "leg '2' has 4 pose(s)", "6 parameters")
 
 
-def test_rank_deficient_set(tmp_path, capsys, csv_path):
+def test_rank_deficient_set(tmp_path, capsys, csv_path, cli_fails):
     lines = csv_path.read_text().splitlines()
     h = _header_line(csv_path)
     first = next(s for s in lines[h:] if s.startswith("1,"))
     kept = lines[:h] + [first] * 10 + [s for s in lines[h:] if s.startswith("2,")]
     csv_path.write_text("\n".join(kept) + "\n")
-    _fails(capsys, ["identify", "planar-5r", str(csv_path), "-o", str(tmp_path / "o.json")],
+    cli_fails(["identify", "planar-5r", str(csv_path), "-o", str(tmp_path / "o.json")],
            str(csv_path), "leg(s) 1", "rank deficient")
 
 
-def test_failed_identify_leaves_existing_output_untouched(tmp_path, capsys, csv_path):
+def test_failed_identify_leaves_existing_output_untouched(tmp_path, capsys, csv_path, cli_fails):
     out = tmp_path / "out.json"
     out.write_bytes(b'{"precious": true}\n')
     _edit(csv_path, _header_line(csv_path) + 3, "x", "oops")
-    _fails(capsys, ["identify", "planar-5r", str(csv_path), "-o", str(out)], "'oops' is not a number")
+    cli_fails(["identify", "planar-5r", str(csv_path), "-o", str(out)], "'oops' is not a number")
     assert out.read_bytes() == b'{"precious": true}\n'
     assert sorted(p.name for p in tmp_path.iterdir()) == ["meas.csv", "out.json"]
 
 
-def test_bad_parameter_file_names_leg_and_parameter(tmp_path, capsys, csv_path, model5r):
+def test_bad_parameter_file_names_leg_and_parameter(tmp_path, capsys, csv_path, model5r, cli_fails):
     path = tmp_path / "nom.json"
     write_parameters(path, model5r, model5r.nominal)
     doc = json.loads(path.read_text())
     doc["legs"][1]["parameters"][4]["value"] = None
     path.write_text(json.dumps(doc))
-    _fails(capsys, ["identify", "planar-5r", str(csv_path), "--nominal", str(path), "-o", str(tmp_path / "o.json")],
+    cli_fails(["identify", "planar-5r", str(csv_path), "--nominal", str(path), "-o", str(tmp_path / "o.json")],
            str(path), "leg '2', parameter 'k'")
-    _fails(capsys, ["evaluate", "planar-5r", "--params", str(path)], "leg '2', parameter 'k'")
+    cli_fails(["evaluate", "planar-5r", "--params", str(path)], "leg '2', parameter 'k'")
 
 
 def test_outlier_reported_on_stderr(tmp_path, capsys, csv_path, model5r):
@@ -211,7 +203,7 @@ def test_simulate_writes_measurements_that_identify_reads(capsys, tmp_path):
     assert np.abs(params.array.ravel() - np.array(estimated)).max() <= 1e-12
 
 
-def test_simulate_write_measurements_needs_one_strategy(capsys, tmp_path):
-    _fails(capsys, ["simulate", "planar-5r", "--write-measurements", str(tmp_path / "m.csv")],
+def test_simulate_write_measurements_needs_one_strategy(capsys, tmp_path, cli_fails):
+    cli_fails(["simulate", "planar-5r", "--write-measurements", str(tmp_path / "m.csv")],
            "--write-measurements", "--strategy divide-and-conquer")
     assert not (tmp_path / "m.csv").exists()

@@ -29,14 +29,6 @@ def _line_of(path, needle: str) -> int:
     return next(i for i, s in enumerate(path.read_text().splitlines(), 1) if needle in s)
 
 
-def _fails(capsys, argv, *needles) -> str:
-    assert main(argv) == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1, err
-    for needle in needles:
-        assert needle in err, (needle, err)
-    return err
-
 
 # -- the template ---------------------------------------------------------------------------------
 
@@ -69,12 +61,12 @@ def test_the_template_holds_the_family_and_the_reserved_setup_table(tmp_path):
     assert "# [joint_limits]" in text5r and "# [workspace]" in text5r  # the plugin has none / computes it
 
 
-def test_machine_init_writes_the_template_and_refuses_to_overwrite(tmp_path, capsys):
+def test_machine_init_writes_the_template_and_refuses_to_overwrite(tmp_path, capsys, cli_fails):
     path = tmp_path / "g.toml"
     assert main(["machine", "init", "gough", "-o", str(path)]) == 0
     assert f"wrote {path}" in capsys.readouterr().out
     assert path.read_text() == pmcal.machine_template("gough")
-    _fails(capsys, ["machine", "init", "gough", "-o", str(path)], "exists", "--force")
+    cli_fails(["machine", "init", "gough", "-o", str(path)], "exists", "--force")
     assert main(["machine", "init", "planar-5r", "-o", str(path), "--force"]) == 0
     assert pmcal.read_machine(path).spec == pmcal.get_mechanism("planar-5r")
 
@@ -154,6 +146,10 @@ def test_a_machine_file_overrides_without_mutating_the_registered_spec(tmp_path,
     assert main(["info", "planar-5r", "--machine", str(path)]) == 0
     out = capsys.readouterr().out
     assert "bench 5R, lab 2" in out and "joint limits [-0.5, 3.5] rad" in out and "sensor, frame" in out
+    assert "joint limits [-inf, 3.5] rad" in out
+    assert main(["info", "planar-5r", "--machine", str(path), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)  # strict JSON: an open side is null
+    assert doc["legs"][0]["joint_limits"] == [None, 3.5] and doc["legs"][1]["joint_limits"] == [-0.5, 3.5]
 
 
 def test_real_parameters_drawn_from_sigma_and_seed_leave_fixed_ones_alone(tmp_path):
@@ -184,6 +180,7 @@ def test_a_disc_workspace_is_checked_usable(tmp_path):
     ws = small.workspace()
     assert isinstance(ws, pmcal.DiscWorkspace) and ws.radius == 0.5 * miw.radius and ws.center == miw.center
     pmcal.testing.check_workspace(small)
+    pmcal.testing.check_pickle(small)  # the machine's workspace callback ships to workers
     big = pmcal.read_machine(_write(tmp_path, text % (*miw.center, 1.5 * miw.radius), "b.toml")).model()
     with pytest.raises(pmcal.WorkspaceError, match="largest usable disc about that centre has radius"):
         big.workspace()
@@ -210,7 +207,7 @@ TYPO = """
 """
 
 
-def test_a_typo_is_named_with_its_line(tmp_path, capsys):
+def test_a_typo_is_named_with_its_line(tmp_path, capsys, cli_fails):
     path = _write(tmp_path, TYPO)
     line = _line_of(path, "strok")
     with pytest.raises(pmcal.MachineFileError) as info:
@@ -218,7 +215,7 @@ def test_a_typo_is_named_with_its_line(tmp_path, capsys):
     assert info.value.line == line == 6 and info.value.key == "family.strok"
     assert f"{path}, line {line}: family.strok: unknown key" in str(info.value)
     assert "did you mean 'stroke'?" in str(info.value)
-    _fails(capsys, ["design", "gough", "--machine", str(path), "-o", str(tmp_path / "p.csv")],
+    cli_fails(["design", "gough", "--machine", str(path), "-o", str(tmp_path / "p.csv")],
            f"line {line}", "family.strok", "stroke")
 
 
@@ -227,6 +224,7 @@ def test_a_typo_is_named_with_its_line(tmp_path, capsys):
     ('mechanism = "gough"\nmargin = "0.3"\n', "margin", "margin", "must be a number"),
     ('mechanism = "gough"\nmargin = 1.5\n', "margin", "margin", "must be in [0.0, 1.0)"),
     ('mechanism = "gough"\nhome = [0.0, 0.6]\n', "home", "home", "array of 6 numbers"),
+    ('mechanism = "gough"\n\nhome = [0.0, 0.0,\n  "0.6", 0.0, 0.0, 0.0]\n', "home", "home[2]", "the string '0.6'"),
     ('mechanism = "gough"\n[noise]\npose = [1e-5, 1e-5]\n', "pose =", "noise.pose", "array of 6 numbers"),
     ('mechanism = "gough"\n[noise]\njoint = true\n', "joint =", "noise.joint", "the boolean true"),
     ('mechanism = "gough"\nfixed = ["rho"]\n', "fixed", "fixed", "did you mean 'rho0'"),
@@ -240,14 +238,14 @@ def test_a_typo_is_named_with_its_line(tmp_path, capsys):
     ('mechanism = "gough"\n[family]\nstroke = 0.2\n[legs."1"]\nAx = 0\n', '[legs."1"]', "legs", "not both"),
     ('mechanism = "gough"\nsetup = 3\n', "setup", "setup", "must be a table"),
 ])
-def test_wrong_keys_types_and_values_are_named_with_their_line(tmp_path, capsys, text, needle, key, what):
+def test_wrong_keys_types_and_values_are_named_with_their_line(tmp_path, capsys, text, needle, key, what, cli_fails):
     path = _write(tmp_path, text)
     with pytest.raises(pmcal.MachineFileError) as info:
         pmcal.read_machine(path)
     line = _line_of(path, needle)
     assert info.value.line == line and info.value.key == key, str(info.value)
     assert f"line {line}: {key}: " in str(info.value) and what in str(info.value)
-    _fails(capsys, ["info", "gough", "--machine", str(path)] if "gough" in text else
+    cli_fails(["info", "gough", "--machine", str(path)] if "gough" in text else
            ["info", "planar-5r", "--machine", str(path)], f"line {line}", key)
 
 
@@ -259,30 +257,30 @@ def _legs_text(spec, legs, skip: str | None = None) -> str:
     return "\n".join(out) + "\n"
 
 
-def test_a_missing_or_unknown_leg_or_parameter_is_named(tmp_path, capsys):
+def test_a_missing_or_unknown_leg_or_parameter_is_named(tmp_path, capsys, cli_fails):
     spec = pmcal.get_mechanism("gough")
     path = _write(tmp_path, _legs_text(spec, ["1", "2", "3", "4", "5"]))
-    err = _fails(capsys, ["simulate", "gough", "--machine", str(path)], f"line {_line_of(path, '[legs')}: legs: ",
+    err = cli_fails(["simulate", "gough", "--machine", str(path)], f"line {_line_of(path, '[legs')}: legs: ",
                  "'6' missing")
     assert "one table [legs.\"name\"] each" in err
     path = _write(tmp_path, _legs_text(spec, ["1", "2", "3", "4", "5", "6", "7"]))
     seventh = _line_of(path, '[legs."7"]')
-    _fails(capsys, ["simulate", "gough", "--machine", str(path)], f"line {seventh}", 'legs."7"', "unknown leg")
+    cli_fails(["simulate", "gough", "--machine", str(path)], f"line {seventh}", 'legs."7"', "unknown leg")
     path = _write(tmp_path, _legs_text(spec, ["1", "2", "3", "4", "5", "6"], skip="rho0"))
     first = _line_of(path, '[legs."1"]')
-    _fails(capsys, ["simulate", "gough", "--machine", str(path)], f"line {first}", 'legs."1": missing parameter(s) rho0')
+    cli_fails(["simulate", "gough", "--machine", str(path)], f"line {first}", 'legs."1": missing parameter(s) rho0')
 
 
-def test_other_file_errors(tmp_path, capsys):
-    _fails(capsys, ["info", "gough", "--machine", str(tmp_path / "none.toml")], "none.toml", "cannot read")
+def test_other_file_errors(tmp_path, capsys, cli_fails):
+    cli_fails(["info", "gough", "--machine", str(tmp_path / "none.toml")], "none.toml", "cannot read")
     path = _write(tmp_path, 'mechanism = "gough"\nmargin = = 0.3\n')
-    _fails(capsys, ["info", "gough", "--machine", str(path)], "not a valid TOML file", "line 2")
+    cli_fails(["info", "gough", "--machine", str(path)], "not a valid TOML file", "line 2")
     path = _write(tmp_path, 'margin = 0.3\n')
-    _fails(capsys, ["info", "gough", "--machine", str(path)], "mechanism: missing")
+    cli_fails(["info", "gough", "--machine", str(path)], "mechanism: missing")
     path = _write(tmp_path, 'mechanism = "planar-5r"\n')
-    _fails(capsys, ["info", "gough", "--machine", str(path)], "line 1: mechanism", "'planar-5r' machine", "'gough'")
+    cli_fails(["info", "gough", "--machine", str(path)], "line 1: mechanism", "'planar-5r' machine", "'gough'")
     path = _write(tmp_path, 'mechanism = "gough-x"\n')
-    _fails(capsys, ["info", "gough-x", "--machine", str(path)], "line 1: mechanism", "no mechanism named 'gough-x'")
+    cli_fails(["info", "gough-x", "--machine", str(path)], "line 1: mechanism", "no mechanism named 'gough-x'")
 
 
 def test_the_line_scanner():
@@ -365,9 +363,9 @@ def test_a_hexapod_of_another_size_through_the_machine_file_alone(tmp_path, caps
     np.testing.assert_allclose(np.hypot(*A.T), 0.67, atol=1e-15)
 
 
-def test_a_refusal_names_the_joint_limits_not_the_margin(tmp_path, capsys):
+def test_a_refusal_names_the_joint_limits_not_the_margin(tmp_path, capsys, cli_fails):
     hexfile = _write(tmp_path, HEXAPOD + '[joint_limits]\nmin = 0.05\n')
-    err = _fails(capsys, ["design", "gough", "--machine", str(hexfile), "-o", str(tmp_path / "p.csv")],
+    err = cli_fails(["design", "gough", "--machine", str(hexfile), "-o", str(tmp_path / "p.csv")],
                  "reference pose", "the joint limits remove it", "below its min 0.05 m")
     assert "conditioning margin" not in err
     # design --nominal with calibrated legs 0.2 m longer: every candidate is beyond the strokes
@@ -376,7 +374,7 @@ def test_a_refusal_names_the_joint_limits_not_the_margin(tmp_path, capsys):
     longer[:, 6] += 0.2
     params = pmcal.ParameterSet(model.legs, model.parameter_names, longer)
     pmcal.write_parameters(tmp_path / "long.json", model, params)
-    err = _fails(capsys, ["design", "gough", "--machine", str(tmp_path / "hex.toml"), "--nominal",
+    err = cli_fails(["design", "gough", "--machine", str(tmp_path / "hex.toml"), "--nominal",
                           str(tmp_path / "long.json"), "-o", str(tmp_path / "p.csv")],
                  "the joint limits remove it", "below its min -0.12 m")
     assert "lower the margin" not in err
@@ -394,15 +392,15 @@ def test_an_empty_box_says_which_filter_emptied_it(tmp_path):
 # -- the per-coordinate noise of the command line ------------------------------------------------------
 
 
-def test_noise_per_pose_coordinate_from_the_command_line(tmp_path, capsys):
+def test_noise_per_pose_coordinate_from_the_command_line(tmp_path, capsys, cli_fails):
     args = ["simulate", "planar-5r", "--strategy", "divide-and-conquer", "--json", "--poses-per-leg", "12"]
     assert main([*args, "--noise-pose", "1e-5,2e-5", "--noise-joint", "3e-5"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["noise"] == {"pose": [1e-5, 2e-5], "joint": 3e-5}
     assert main([*args, "--noise", "1e-4", "--noise-pose", "1e-5"]) == 0
     assert json.loads(capsys.readouterr().out)["noise"] == {"pose": 1e-5, "joint": 1e-4}
-    _fails(capsys, [*args, "--noise-pose", "1e-5,2e-5,3e-5"], "--noise-pose", "x [m], y [m]")
-    _fails(capsys, [*args, "--noise-joint", "-1"], "--noise-joint", "rad")
+    cli_fails([*args, "--noise-pose", "1e-5,2e-5,3e-5"], "--noise-pose", "x [m], y [m]")
+    cli_fails([*args, "--noise-joint", "-1"], "--noise-joint", "rad")
 
 
 def test_the_machine_noise_is_the_default(tmp_path, capsys):

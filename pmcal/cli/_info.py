@@ -72,8 +72,8 @@ def describe(name: str, margin: float | None = None, machine: Machine | None = N
             params.append(entry)
         entry = {"leg": leg, "parameters": params}
         lo, hi = model.joint_limits[k]
-        if np.isfinite([lo, hi]).any():
-            entry["joint_limits"] = [float(lo), float(hi)]
+        if np.isfinite([lo, hi]).any():  # null for an open side (strict JSON)
+            entry["joint_limits"] = [float(v) if np.isfinite(v) else None for v in (lo, hi)]
         legs.append(entry)
     out = {
         "mechanism": spec.name,
@@ -133,8 +133,8 @@ def cmd_info(args: argparse.Namespace) -> int:
     print("  usable workspace: " + ", ".join(f"{k} {v}" for k, v in ws.items()) + "  (SI units)")
     for leg in d["legs"]:
         limits = leg.get("joint_limits")
-        print(f"  leg {leg['leg']}:" + (f" joint limits [{limits[0]:g}, {limits[1]:g}] {d['joint']['unit']}" if limits
-                                       else ""))
+        bounds = [f"{v:g}" if v is not None else ("-inf", "inf")[i] for i, v in enumerate(limits or ())]
+        print(f"  leg {leg['leg']}:" + (f" joint limits [{', '.join(bounds)}] {d['joint']['unit']}" if limits else ""))
         for p in leg["parameters"]:
             real = f"  real {p['real']:.6g}" if "real" in p else ""
             fixed = "  (fixed: not identified)" if p.get("fixed") else ""
