@@ -263,7 +263,8 @@ def make_spec(gain: bool = False, *, base_radius: float = R_BASE, platform_radiu
         name="gough-gain" if gain else "gough",
         description=(
             f"6-UPS Gough-Stewart platform: base universal joints on a {base_radius:g} m circle, platform "
-            f"spherical joints on a {platform_radius:g} m circle, in pairs; measured leg lengths; "
+            f"spherical joints on a {platform_radius:g} m circle, in pairs {_apart(base_half_angle, platform_half_angle)}; "
+            "measured leg lengths; "
             "pose (x, y, z, a, b, c) with R = Rz(c) Ry(b) Rx(a)"
             + ("; with an encoder gain per leg." if gain else ".")
         ),
@@ -308,6 +309,12 @@ def make_spec(gain: bool = False, *, base_radius: float = R_BASE, platform_radiu
         family=family,
         workspace_bounds=(lower, upper),
     )
+
+
+def _apart(base_half_angle: float, platform_half_angle: float) -> str:
+    """``30 deg apart``: the angle between the two joints of a pair, base and platform."""
+    base, platform = (float(np.rad2deg(2 * t)) for t in (base_half_angle, platform_half_angle))
+    return f"{base:.4g} deg apart" if f"{base:.4g}" == f"{platform:.4g}" else f"{base:.4g} and {platform:.4g} deg apart"
 
 
 def _member(**values: float) -> MechanismSpec:
