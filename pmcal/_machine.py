@@ -54,7 +54,7 @@ TOP_LEVEL_KEYS = {
     "joint_limits": "min and max of the joint readings, every leg or per leg",
     "workspace": "a box (lower, upper) of pose coordinates, or a disc (center, radius)",
     "noise": "standard deviations of the measurement noise (pose, joint)",
-    "setup": "the measurement setup (sensor frame, targets), passed through unread",
+    "setup": "the measurement setup: the sensor frame's pose (m, rad) and the targets on the platform (m)",
 }
 
 _BARE = r"[A-Za-z0-9_-]+"
@@ -232,8 +232,7 @@ class Machine:
     description : str
         The file's free-text ``description``.
     setup : dict
-        The ``[setup]`` table as read: the measurement setup (sensor frame, targets), passed
-        through unvalidated for the measurement-setup feature (see :doc:`/file_formats`).
+        The ``[setup]`` table as read (the parsed measurement setup is ``spec.setup``).
     family : dict or None
         The ``[family]`` values the legs were built from (with the family's others), or None.
     """
@@ -404,8 +403,10 @@ def read_machine(path: str | os.PathLike, *, mechanism: str | None = None, spec:
             changes["family"] = None  # its values no longer describe these legs
     if "workspace" in doc:
         changes.update(_workspace(r, base, spec, doc["workspace"]))
-    spec = dataclasses.replace(spec, **changes) if changes else spec
     setup = dict(r.table(["setup"], doc["setup"])) if "setup" in doc else {}
+    if setup:
+        changes["setup"] = _setup(r, spec, setup)
+    spec = dataclasses.replace(spec, **changes) if changes else spec
     description = r.string(["description"], doc["description"], "free text") if "description" in doc else ""
     from ._validate import validate_spec
 
@@ -547,6 +548,59 @@ def _working_mode(r: _Reader, spec: MechanismSpec, value: Any) -> str:
     if branches and mode not in branches:
         raise r.error(["working_mode"], f"{mode!r} is not an IK branch of {spec.name} ({', '.join(map(repr, branches))})")
     return mode
+
+
+#: The keys of ``[setup]`` and ``[setup.targets.NAME]``.
+SETUP_KEYS = {
+    "sensor": "the sensor frame's nominal pose in the base frame: [x, y, theta] in the plane, [x, y, z, a, b, c] "
+              "in space (m, rad; R = Rz(c) Ry(b) Rx(a))",
+    "sensor_real": "its true pose, for simulation (default: the nominal one)",
+    "position_noise": "standard deviation of each measured target coordinate (m)",
+    "targets": "one table per target on the platform: offset (m, platform frame), real (for simulation)",
+}
+
+
+def _setup(r: _Reader, spec: MechanismSpec, table: dict) -> Any:
+    """The machine's measurement setup: its sensor frame and targets.
+
+    ``--sensor-frame`` and ``--measure positions`` then pick from it, as from a plugin's default.
+    """
+    from ._frames import pose_convention
+    from ._setup import MeasurementSetup, SensorFrame, Target
+
+    r.keys(["setup"], table, list(SETUP_KEYS), "[setup]")
+    try:
+        conv = pose_convention(spec)
+    except PmcalError as exc:
+        raise r.error(["setup"], str(exc)) from None
+    default = spec.setup or MeasurementSetup()
+    sensor = default.sensor
+    if "sensor" in table:
+        what = f"the sensor frame's pose {list(conv.frame_names)} ({', '.join(conv.frame_units)})"
+        pose = r.numbers(["setup", "sensor"], table["sensor"], len(conv.frame_names), what)
+        real = (r.numbers(["setup", "sensor_real"], table["sensor_real"], len(conv.frame_names), what)
+                if "sensor_real" in table else None)
+        sensor = SensorFrame(pose, real)
+    elif "sensor_real" in table:
+        raise r.error(["setup", "sensor_real"], "needs the nominal pose: add sensor = [...]")
+    targets = default.targets
+    if "targets" in table:
+        listed = r.table(["setup", "targets"], table["targets"])
+        found = []
+        for name, entry in listed.items():
+            at = ["setup", "targets", name]
+            t = r.table(at, entry)
+            r.keys(at, t, ["offset", "real"], f"[setup.targets.{name}]")
+            if "offset" not in t:
+                raise r.error(at, "missing offset = [...]: the target's position in the platform frame (m)")
+            off = r.numbers([*at, "offset"], t["offset"], conv.dim, "m, platform frame")
+            real = r.numbers([*at, "real"], t["real"], conv.dim, "m, platform frame") if "real" in t else None
+            found.append(Target(str(name), off, real))
+        targets = tuple(found)
+    noise = default.position_noise
+    if "position_noise" in table:
+        noise = r.number(["setup", "position_noise"], table["position_noise"], "m", positive=True)
+    return dataclasses.replace(default, sensor=sensor, targets=targets, position_noise=noise)
 
 
 def _noise(r: _Reader, spec: MechanismSpec, value: Any) -> NoiseModel:
@@ -728,11 +782,32 @@ def machine_template(mechanism: str | MechanismSpec) -> str:
     pose_noise = _array(noise.pose) if isinstance(noise.pose, tuple | list) else _toml_float(noise.pose)
     out += ["", "# Standard deviations of the measurement noise.", "[noise]",
             f"pose = {pose_noise}  # one for every pose coordinate, or one per coordinate ({pose})",
-            f"joint = {_toml_float(noise.joint)}  # {joint.unit}: every joint reading",
-            "", "# [setup]: the measurement setup (sensor frame, targets). Reserved for the measurement setup:",
-            "# pmcal reads the table as it is and passes it through unvalidated (Machine.setup); see the",
-            "# machine file section of the file formats documentation.", ""]
+            f"joint = {_toml_float(noise.joint)}  # {joint.unit}: every joint reading", ""]
+    out += _setup_template(spec)
     return "\n".join(out)
+
+
+def _setup_template(spec: MechanismSpec) -> list[str]:
+    """The ``[setup]`` section: the plugin's sensor frame and targets (commented when it has none)."""
+    setup = spec.setup
+    out = ["# The measurement setup: where the sensor (tracker, camera) stands and the targets on the platform;",
+           "# --sensor-frame identifies the sensor frame, --measure positions --targets N measures N targets."]
+    if setup is None or (setup.sensor is None and not setup.targets):
+        return [*out, "# [setup]", f"# sensor = [...]  # {SETUP_KEYS['sensor']}", ""]
+    out.append("[setup]")
+    if setup.sensor is not None:
+        out.append(f"sensor = {_array(setup.sensor.pose)}  # {SETUP_KEYS['sensor']}")
+        if setup.sensor.real is not None:
+            out.append(f"sensor_real = {_array(setup.sensor.real)}  # {SETUP_KEYS['sensor_real']}")
+    if setup.position_noise is not None:
+        out.append(f"position_noise = {_toml_float(setup.position_noise)}  # {SETUP_KEYS['position_noise']}")
+    for t in setup.targets:
+        out.append(f"[setup.targets.{_toml_key(t.name)}]")
+        out.append(f"offset = {_array(t.offset)}  # m, in the platform frame")
+        if t.real is not None:
+            out.append(f"real = {_array(t.real)}  # m, the true offset for simulation")
+    out.append("")
+    return out
 
 
 def write_machine_template(path: str | os.PathLike, mechanism: str | MechanismSpec) -> None:

@@ -44,19 +44,19 @@ def test_the_template_read_back_gives_the_plugin_spec_exactly(tmp_path, name):
     machine = pmcal.read_machine(path)
     assert machine.spec == spec and machine.spec is not spec
     assert pmcal.get_mechanism(name) == before
-    assert machine.mechanism == name and machine.setup == {} and machine.family is None
+    assert machine.mechanism == name and machine.spec.setup == spec.setup and machine.family is None
     # every leg's every parameter is in the template, nominal and real
     for d in spec.legs:
         for p in spec.leg.parameter_names:
             assert f"{p} = {d.nominal[p]!r}" in text
 
 
-def test_the_template_holds_the_family_and_the_reserved_setup_table(tmp_path):
+def test_the_template_holds_the_family_and_the_setup_table(tmp_path):
     text = pmcal.machine_template("gough")
     for p in pmcal.get_mechanism("gough").family.parameters:
         assert f"# {p.name} = {p.value!r}" in text
     assert "[joint_limits]" in text and "min = -0.15" in text and "max = 0.15" in text
-    assert "[workspace]" in text and "# [setup]" in text
+    assert "[workspace]" in text and "[setup]" in text and "[setup.targets.t1]" in text
     text5r = pmcal.machine_template("planar-5r")
     assert "# [joint_limits]" in text5r and "# [workspace]" in text5r  # the plugin has none / computes it
 
@@ -123,9 +123,8 @@ def test_a_machine_file_overrides_without_mutating_the_registered_spec(tmp_path,
         joint = 3e-6
 
         [setup]
-        sensor = "laser tracker"
-        [setup.frame]
-        origin = [0.1, 0.2, 0.3]
+        sensor = [1.4, -0.6, 0.3]
+        sensor_real = [1.401, -0.602, 0.301]
     """)
     spec = pmcal.get_mechanism("planar-5r")
     m = pmcal.read_machine(path)
@@ -138,14 +137,14 @@ def test_a_machine_file_overrides_without_mutating_the_registered_spec(tmp_path,
     assert [p.name for p in s.leg.parameters if p.fixed] == ["k"]
     assert s.legs[0].joint_limits == (-math.inf, 3.5) and s.legs[1].joint_limits == (-0.5, 3.5)
     assert s.noise == pmcal.NoiseModel(pose=(1e-5, 2e-5), joint=3e-6)
-    assert m.setup == {"sensor": "laser tracker", "frame": {"origin": [0.1, 0.2, 0.3]}}  # passed through as read
+    assert s.setup.sensor == pmcal.SensorFrame((1.4, -0.6, 0.3), (1.401, -0.602, 0.301))  # the machine's sensor
     assert m.description == "bench 5R, lab 2" and s.family is None  # the family no longer describes the legs
     model = m.model()
     assert model.fixed == ("k",)
     np.testing.assert_array_equal(model.joint_limits, [[-math.inf, 3.5], [-0.5, 3.5]])
     assert main(["info", "planar-5r", "--machine", str(path)]) == 0
     out = capsys.readouterr().out
-    assert "bench 5R, lab 2" in out and "joint limits [-0.5, 3.5] rad" in out and "sensor, frame" in out
+    assert "bench 5R, lab 2" in out and "joint limits [-0.5, 3.5] rad" in out and "[1.4, -0.6, 0.3]" in out
     assert "joint limits [-inf, 3.5] rad" in out
     assert main(["info", "planar-5r", "--machine", str(path), "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)  # strict JSON: an open side is null

@@ -94,6 +94,21 @@ def describe(name: str, margin: float | None = None, machine: Machine | None = N
         "home": None if spec.home is None else list(spec.home),
         "margin": spec.default_margin,
     }
+    setup = getattr(spec, "setup", None)
+    if setup is not None:
+        from .._frames import pose_convention
+
+        conv = pose_convention(spec)
+        out["setup"] = {
+            "units": "SI (m, rad)",
+            "sensor_frame": None if setup.sensor is None else {
+                "coordinates": [f"{n} [{u}]" for n, u in zip(conv.frame_names, conv.frame_units)],
+                "nominal": list(map(float, setup.sensor.pose)),
+                "real": None if setup.sensor.real is None else list(map(float, setup.sensor.real))},
+            "targets": [{"name": t.name, "offset": list(map(float, t.offset)), "unit": "m, platform frame"}
+                        for t in setup.targets],
+            "pose_convention": conv.name,
+        }
     family = getattr(spec, "family", None)
     if family is not None:
         out["family"] = [{"name": p.name, "unit": p.unit, "value": p.value, "description": p.description}
@@ -118,11 +133,20 @@ def cmd_info(args: argparse.Namespace) -> int:
         if m["family"] is not None:
             print("  built from the family: " + ", ".join(f"{k} {v:g}" for k, v in m["family"].items()) + "  (SI units)")
         if m["setup"]:
-            print(f"  measurement setup [setup]: {', '.join(m['setup'])} (passed through)")
+            print(f"  measurement setup [setup]: {', '.join(m['setup'])}")
     elif "family" in d:
         print("  family parameters (a machine file's [family]): "
               + ", ".join(f"{p['name']} {p['value']:g} [{p['unit']}]" for p in d["family"]))
     print(f"  home: {d['home']}; conditioning margin: {d['margin']}")
+    if "setup" in d:
+        s = d["setup"]
+        if s["sensor_frame"] is not None:
+            coords = ", ".join(s["sensor_frame"]["coordinates"])
+            print(f"  sensor frame (--sensor-frame identifies it): pose in the base frame ({coords}) "
+                  f"{s['sensor_frame']['nominal']}")
+        if s["targets"]:
+            print("  targets on the platform (--measure positions --targets N): "
+                  + "; ".join(f"{t['name']} at {t['offset']} m" for t in s["targets"]) + " (platform frame)")
     print("  pose coordinates: " + ", ".join(f"{c['name']} [{c['unit']}]" for c in d["pose"]))
     print(f"  joint reading: {d['joint']['name']} [{d['joint']['unit']}]: {d['joint']['description']}")
     print(f"  leg constraint: {d['constraint']}")
