@@ -54,6 +54,8 @@ __all__ = [
     "get_criterion",
     "register_criterion",
     "observability_indices",
+    "continuous_design",
+    "ContinuousDesign",
     "exchange_design",
     "naive_exchange_design",
     "exhaustive_design",
@@ -496,6 +498,7 @@ def _exchange(
     max_iter: Any,
     fixed: Any,
     make_scorer: _ScorerFactory,
+    starts: Any = (),
 ) -> DesignResult:
     problem = _prepare(pool, n_poses, criterion, prediction)
     n_starts = _check_positive_int(n_starts, "n_starts", 1)
@@ -510,8 +513,15 @@ def _exchange(
     rng = np.random.default_rng(seed)
     scorer = make_scorer(problem.criterion, scaled, problem.scale, problem.prediction)
     best = None
-    for _ in range(n_starts):
-        start = np.concatenate([fixed, rng.choice(free, size=problem.n_poses - fixed.size, replace=False)])
+    given = [np.asarray(s, int) for s in starts]
+    for s in given:
+        if s.ndim != 1 or len(np.unique(s)) != problem.n_poses or s.min(initial=0) < 0 or s.max(initial=0) >= p \
+                or not np.isin(fixed, s).all():
+            raise DataError(f"a start must hold {problem.n_poses} distinct pool indices including the fixed ones, got "
+                            f"{s.tolist()[:10]}")
+    for i in range(len(given) + n_starts):
+        start = given[i] if i < len(given) else np.concatenate(
+            [fixed, rng.choice(free, size=problem.n_poses - fixed.size, replace=False)])
         idx, exchanges, converged, history = _run_start(scorer, scaled, start, fixed_mask, max_iter, mean_trace)
         idx = np.sort(idx)
         value, rank, obs, vt = _evaluate(problem, idx)
@@ -607,6 +617,7 @@ def exchange_design(
     prediction: Any = None,
     max_iter: int = 1000,
     fixed: Any = None,
+    starts: Any = (),
 ) -> DesignResult:
     """Choose calibration poses by a Fedorov add/drop exchange with incremental scores.
 
@@ -624,9 +635,10 @@ def exchange_design(
     pool (each parameter column divided by its RMS over the pool), which keeps ``M`` well
     conditioned when parameters have very different units, but evaluate the criterion of the
     original matrix: a criterion that is not invariant to column scaling (``"O2"`` ..
-    ``"O5"``) is optimised in the pool's own units.
+    ``"O5"``) is optimised in the pool's own units. ``starts`` (sequences of ``n_poses`` pool
+    indices, e.g. the rounding of :func:`continuous_design`) are tried before the random ones.
     """
-    return _exchange(pool, n_poses, criterion, n_starts, seed, prediction, max_iter, fixed, _fast_scorer)
+    return _exchange(pool, n_poses, criterion, n_starts, seed, prediction, max_iter, fixed, _fast_scorer, starts)
 
 
 def naive_exchange_design(
@@ -710,3 +722,114 @@ def exhaustive_design(
     if rank < n:
         raise _singular_error(scaled, rank, vt, f"combination of {problem.n_poses} poses")
     return _result(best_idx, problem.criterion, value, obs, 0, 0, True, [])
+
+
+@dataclass(frozen=True)
+class ContinuousDesign:
+    """An approximate (continuous) optimal design: a probability weight on every candidate.
+
+    Attributes
+    ----------
+    weights : numpy.ndarray, shape (P,)
+        Non-negative, summing to 1: the fraction of the measurements spent at each candidate.
+    criterion : str
+        ``"O1"``/``"D"`` or ``"I"``.
+    value : float
+        The criterion of ``n_poses`` measurements spread by the weights: ``log det M`` (D) or
+        ``trace(W M^-1)`` (I), ``M = n_poses * sum_j w_j B_j^T B_j``. No exact design of
+        ``n_poses`` poses from the pool does better: it is the **bound** of the exact designs.
+    n_poses : int
+    iterations : int
+    gap : float
+        The equivalence theorem's certificate: ``max_j d_j / sum_j w_j d_j - 1`` (0 at the
+        optimum; ``d_j`` the directional derivative of the criterion at candidate ``j``).
+    """
+
+    weights: np.ndarray
+    criterion: str
+    value: float
+    n_poses: int
+    iterations: int
+    gap: float
+
+    def rounded(self, n_poses: int | None = None) -> np.ndarray:
+        """``n_poses`` distinct candidates with the largest weights (a start for the exchange)."""
+        n = self.n_poses if n_poses is None else int(n_poses)
+        return np.sort(np.argsort(-self.weights, kind="stable")[:n])
+
+
+def continuous_design(pool: Any, n_poses: int, *, criterion: str = "O1", prediction: Any = None,
+                      max_iter: int = 5000, tol: float = 1e-4) -> ContinuousDesign:
+    """The continuous D- or I-optimal design over a pool, by the multiplicative algorithm.
+
+    The weights are updated as ``w_j <- w_j d_j / sum_k w_k d_k`` with ``d_j`` the criterion's
+    directional derivative at candidate ``j`` (``tr(M^-1 B_j^T B_j)`` for D, ``tr(M^-1 W M^-1
+    B_j^T B_j)`` for I), which increases the criterion monotonically and converges to the
+    optimum; the loop stops when the equivalence theorem's gap falls below ``tol``. The optimum
+    bounds every exact design of ``n_poses`` poses from the same pool, which is how pmcal says
+    what accuracy a number of poses allows.
+
+    Parameters
+    ----------
+    pool : array_like, shape (P, n) or (P, b, n)
+        Candidate blocks, as for :func:`exchange_design`.
+    n_poses : int
+        The number of poses the bound is for.
+    criterion : {"O1", "D", "I"}
+    prediction : array_like, shape (n, n), optional
+        ``W`` of the I criterion.
+    max_iter : int
+    tol : float
+
+    Returns
+    -------
+    ContinuousDesign
+
+    Raises
+    ------
+    DataError
+        On a bad pool, a criterion other than D and I, or a missing ``W`` for I.
+    """
+    blocks = np.asarray(pool, dtype=float)
+    if blocks.ndim == 2:
+        blocks = blocks[:, None, :]
+    name = get_criterion(criterion).name
+    kind = "D" if name in ("O1", "D") else "I" if name == "I" else None
+    if kind is None:
+        raise DataError(f"continuous_design supports the D (O1) and I criteria, not {name!r}")
+    W = None
+    if kind == "I":
+        if prediction is None:
+            raise DataError("the I criterion needs prediction=W")
+        W = np.asarray(prediction, float)
+    d = np.sqrt(np.mean(blocks**2, axis=(0, 1)))
+    d = np.where(d > 0, d, 1.0)
+    scaled = blocks / d
+    info = np.einsum("pri,prj->pij", scaled, scaled)
+    Ws = None if W is None else W / np.outer(d, d)
+    P = info.shape[0]
+    w = np.full(P, 1.0 / P)
+    gap = np.inf
+    it = 0
+    while it < int(max_iter):
+        it += 1
+        M = np.einsum("p,pij->ij", w, info)
+        if np.linalg.matrix_rank(M) < M.shape[0] if it == 1 else False:
+            raise IdentifiabilityError(
+                f"the whole pool of {P} candidates leaves a parameter combination unobservable (its information "
+                "matrix is singular): no design, continuous or exact, identifies every parameter")
+        Minv = np.linalg.inv(M)
+        G = Minv if Ws is None else Minv @ Ws @ Minv
+        dj = np.einsum("pij,ji->p", info, G)
+        mean = float(w @ dj)
+        gap = float(dj.max() / mean - 1.0)
+        if gap < tol:
+            break
+        w = w * dj / mean
+    M = int(n_poses) * np.einsum("p,pij->ij", w, info)
+    if kind == "D":
+        value = float(np.linalg.slogdet(M)[1] + 2.0 * np.log(d).sum())
+    else:
+        assert Ws is not None
+        value = float(np.trace(Ws @ np.linalg.inv(M)))
+    return ContinuousDesign(w, name, value, int(n_poses), it, gap)

@@ -29,10 +29,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ._coupled import design_blocks, identify_coupled, structural_gauge
-from ._design import DesignResult, exchange_design, get_criterion, observability_indices
+from ._design import DesignResult, continuous_design, exchange_design, get_criterion, observability_indices
 from ._estimators import Estimator, get_estimator
 from ._evaluation import accuracy, prediction_matrix
-from ._identify import IdentificationResult, identifiability, identify, identify_batch
+from ._identify import IdentificationResult, JointSpaceProblem, identifiability, identify, identify_batch
 from ._measurements import Measurements, MeasurementSource
 from ._model import KinematicModel
 from ._parameters import ParameterSet
@@ -437,13 +437,23 @@ class CalibrationProtocol:
         return self.workspace.sample(self.n_candidates, np.random.default_rng(_stream(self.seed, 0)))
 
     def _blocks(self, pool: np.ndarray, legs: tuple[int, ...]) -> np.ndarray:
-        """The free columns of the legs' stacked identification Jacobian over the pool, (P, L, L n_free)."""
+        """Each candidate's block of the information the estimator uses, over the legs' free parameters, (P, L, L n_free).
+
+        Ordinary least squares uses the identification Jacobian ``C`` itself (the paper's
+        design). The weighted estimator uses the whitened rows ``S_j^-1/2 C_j``, with the
+        errors-in-variables covariance ``S_j = sigma_q^2 I + G_j Sigma_r G_j^T`` of the legs read
+        at pose ``j``: over several legs the pose noise they share couples them (a joint
+        information), so the design sees exactly the Gram matrix the estimator's covariance
+        inverts (``sum_j C_j^T S_j^-1 C_j``).
+        """
         m = self.model
-        free = m.free
-        nf = int(free.sum())
-        blocks = np.zeros((pool.shape[0], len(legs), len(legs) * nf))
-        for i, k in enumerate(legs):
-            blocks[:, i, i * nf : (i + 1) * nf] = m.identification_jacobian(k, pool, m.nominal.array[k])[:, free]
+        k0 = np.asarray(legs)
+        q = np.column_stack([m.inverse_leg(k, pool, m.nominal.array[k]) for k in legs])
+        problem = JointSpaceProblem(m, list(legs), pool[None], q[None], m.nominal.array[k0], self.noise)
+        _, C, S, _ = problem.evaluate(problem.start())
+        blocks = problem.stacked(C)[0]
+        if self.estimator.weighted and problem.sq > 0:
+            blocks = problem.whiten(S[0], blocks)[0]
         return blocks
 
     def _prediction(self, legs: tuple[int, ...]) -> np.ndarray | None:
@@ -480,7 +490,8 @@ class CalibrationProtocol:
         try:
             if prior is None:
                 res = exchange_design(blocks, task.n_poses, criterion=self.criterion, n_starts=self.n_starts,
-                                      seed=_stream(self.seed, 2, task.key), prediction=prediction)
+                                      seed=_stream(self.seed, 2, task.key), prediction=prediction,
+                                      starts=self._continuous_starts(blocks, task.n_poses, prediction))
             else:  # the prior as pseudo-candidates of the pool's block size, always in the design
                 P, b, p = blocks.shape
                 k = -(-prior.shape[0] // b)
@@ -502,6 +513,21 @@ class CalibrationProtocol:
                 f"{m.name}, {where}: {exc}. Over the whole candidate pool: {report}", report=report
             ) from exc
         return pool[res.indices], res
+
+    def _continuous_starts(self, blocks: np.ndarray, n_poses: int, prediction: np.ndarray | None) -> list[np.ndarray]:
+        """The rounded continuous optimal design as an exchange start (D and I criteria; none otherwise).
+
+        The exchange from random starts can stop at a local optimum, far from the bound; starting
+        it also from the ``n_poses`` candidates with the largest continuous weights finds designs
+        close to the bound.
+        """
+        name = get_criterion(self.criterion).name
+        if name not in ("O1", "D", "I"):
+            return []
+        try:
+            return [continuous_design(blocks, n_poses, criterion=name, prediction=prediction).rounded()]
+        except IdentifiabilityError:  # the exchange names the unobservable combination
+            return []
 
     def _shared_prior(self, blocks: np.ndarray, names: list[str], task: DesignTask,
                       previous: Sequence[tuple[DesignTask, np.ndarray]]) -> np.ndarray | None:
