@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import ast
+import linecache
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -46,8 +48,17 @@ class CompiledLeg:
     expressions: dict
 
 
+#: Version of the generated code's layout; bump it when compile_leg changes what it generates.
+CODEGEN_VERSION = 1
+
+
 def compile_leg(spec: MechanismSpec) -> CompiledLeg:
     """Derive and lambdify everything the framework needs from a leg template.
+
+    The generated functions are cached on disk (:mod:`pmcal._cache`), keyed by the spec's
+    symbolic content: a later build of an equal leg template re-executes the cached source
+    (bit-identical functions, in milliseconds instead of the 100-400 ms of lambdify) after
+    checking it (see :func:`check_generated`).
 
     Parameters
     ----------
@@ -68,24 +79,185 @@ def compile_leg(spec: MechanismSpec) -> CompiledLeg:
         exprs[f"f_{p.name}"] = sympy.diff(f, p)
     for c in r:
         exprs[f"f_{c.name}"] = sympy.diff(f, c)
+    key = kernel_key(spec)
+    required = {"f": len(r) + 1 + len(phi), "derivatives": len(r) + 1 + len(phi), "jacobian_c": len(r) + 1 + len(phi),
+                "jacobians": len(r) + 1 + len(phi)}
+    required.update({f"ik:{b.name}": len(r) + len(phi) for b in leg.ik_branches if b.solution is not None})
+    required.update({f"seed:{b.name}": len(r) + len(phi) for b in leg.ik_branches if b.seed is not None})
+    fns = _load_kernels(key)
+    if fns is not None and {n: fn.__code__.co_argcount for n, fn in fns.items()} != required:
+        fns = None  # not the functions this template needs: rebuilt
+    if fns is None:
+        fns = _lambdify_leg(spec, exprs)
+        _store_kernels(key, fns)
+    ik = {b.name: fns[f"ik:{b.name}"] for b in leg.ik_branches if b.solution is not None}
+    seeds = {b.name: fns[f"seed:{b.name}"] for b in leg.ik_branches if b.seed is not None}
+    return CompiledLeg(fns["f"], fns["derivatives"], fns["jacobian_c"], fns["jacobians"], ik, seeds, exprs)
+
+
+def _lambdify_leg(spec: MechanismSpec, exprs: dict) -> dict[str, Callable]:
+    """The leg's functions, freshly lambdified: ``f``, ``derivatives``, ``jacobian_c``, ``jacobians``, IK, seeds."""
+    leg = spec.leg
+    r = [c.symbol for c in spec.pose]
+    q = leg.joint.symbol
+    phi = [p.symbol for p in leg.parameters]
     args = [*r, q, *phi]
-    f_fn = sympy.lambdify(args, f, modules="numpy", cse=True)
-    d_fn = sympy.lambdify(args, [sympy.factor_terms(e) for e in exprs.values()], modules="numpy", cse=True)
+    out: dict[str, Callable] = {}
+    out["f"] = sympy.lambdify(args, exprs["f"], modules="numpy", cse=True)
+    out["derivatives"] = sympy.lambdify(args, [sympy.factor_terms(e) for e in exprs.values()], modules="numpy", cse=True)
     # dq/dx = -f_x / f_q, compiled as such: cse computes the reciprocal of f_q once, and pulling
     # common factors out of sums first (factor_terms) saves array operations (30-40 % faster)
     c_exprs = [sympy.factor_terms(-exprs[f"f_{p.name}"] / exprs["f_q"]) for p in phi]
     g_exprs = [sympy.factor_terms(-exprs[f"f_{c.name}"] / exprs["f_q"]) for c in r]
-    c_fn = sympy.lambdify(args, c_exprs, modules="numpy", cse=True)
-    cg_fn = sympy.lambdify(args, c_exprs + g_exprs, modules="numpy", cse=True)
-    ik: dict[str, Callable] = {}
-    seeds: dict[str, Callable] = {}
+    out["jacobian_c"] = sympy.lambdify(args, c_exprs, modules="numpy", cse=True)
+    out["jacobians"] = sympy.lambdify(args, c_exprs + g_exprs, modules="numpy", cse=True)
     for branch in leg.ik_branches:
         if branch.solution is not None:
-            ik[branch.name] = sympy.lambdify([*r, *phi], sympy.sympify(branch.solution), modules="numpy", cse=True)
+            out[f"ik:{branch.name}"] = sympy.lambdify([*r, *phi], sympy.sympify(branch.solution), modules="numpy",
+                                                      cse=True)
         if branch.seed is not None:
-            seeds[branch.name] = sympy.lambdify([*r, *phi], sympy.sympify(branch.seed), modules="numpy")
-    return CompiledLeg(f_fn, d_fn, c_fn, cg_fn, ik, seeds, exprs)
+            out[f"seed:{branch.name}"] = sympy.lambdify([*r, *phi], sympy.sympify(branch.seed), modules="numpy")
+    return out
 
+
+# -- the on-disk cache of generated code -----------------------------------------------------------
+def kernel_key(spec: MechanismSpec) -> str:
+    """The cache key of a leg template's generated code: a hash of its symbolic content.
+
+    ``sympy.srepr`` of the pose coordinates, joint, parameters (symbols with their assumptions),
+    the constraint and every IK branch, with :data:`CODEGEN_VERSION`, this module's source and
+    the library versions (:func:`pmcal._cache.key_of`).
+    """
+    from . import _cache
+
+    leg = spec.leg
+    content = {
+        "pose": [sympy.srepr(c.symbol) for c in spec.pose],
+        "joint": sympy.srepr(leg.joint.symbol),
+        "parameters": [sympy.srepr(p.symbol) for p in leg.parameters],
+        "constraint": sympy.srepr(sympy.sympify(leg.constraint)),
+        "branches": [[b.name, None if b.solution is None else sympy.srepr(sympy.sympify(b.solution)),
+                      None if b.seed is None else sympy.srepr(sympy.sympify(b.seed))] for b in leg.ik_branches],
+    }
+    return _cache.key_of("kernels", CODEGEN_VERSION, _cache.source_digest("_symbolic"), content)
+
+
+_NAMESPACE: dict | None = None
+
+
+def _namespace() -> dict:
+    """The globals lambdify gives its numpy functions (taken from a trivial lambdify, copied)."""
+    global _NAMESPACE
+    if _NAMESPACE is None:
+        _NAMESPACE = dict(sympy.lambdify([], 0, modules="numpy").__globals__)
+    return dict(_NAMESPACE)
+
+
+_BINOPS = (ast.Add, ast.Sub, ast.Mult, ast.Div, ast.Pow, ast.Mod, ast.FloorDiv)
+
+
+def check_generated(source: str, namespace: dict) -> bool:
+    """Whether ``source`` is lambdify output pmcal may compile: arithmetic and numpy ufunc calls only.
+
+    Accepted: a module holding one function ``_lambdifygenerated`` with plain positional
+    arguments, whose body assigns names and returns; expressions are numbers, the arguments,
+    names assigned before, numpy ufuncs (``cos``, ``sqrt``, ``arctan2``...) called with
+    positional arguments, the arithmetic operators and lists or tuples of these. Anything else
+    (imports, attributes, subscripts, keywords, other names) is refused.
+    """
+    try:
+        tree = ast.parse(source)
+    except (SyntaxError, ValueError):
+        return False
+    if len(tree.body) != 1 or not isinstance(tree.body[0], ast.FunctionDef):
+        return False
+    fn = tree.body[0]
+    a = fn.args
+    if (fn.name != "_lambdifygenerated" or fn.decorator_list or fn.returns is not None or a.vararg or a.kwarg
+            or a.kwonlyargs or a.posonlyargs or a.defaults or a.kw_defaults or any(x.annotation for x in a.args)):
+        return False
+    known = {x.arg for x in a.args}
+
+    def expr_ok(e: ast.expr) -> bool:
+        if isinstance(e, ast.Constant):
+            return type(e.value) in (int, float, complex)
+        if isinstance(e, ast.Name):
+            return isinstance(e.ctx, ast.Load) and (e.id in known or isinstance(namespace.get(e.id), float))
+        if isinstance(e, ast.BinOp):
+            return isinstance(e.op, _BINOPS) and expr_ok(e.left) and expr_ok(e.right)
+        if isinstance(e, ast.UnaryOp):
+            return isinstance(e.op, (ast.USub, ast.UAdd)) and expr_ok(e.operand)
+        if isinstance(e, ast.Call):
+            return (isinstance(e.func, ast.Name) and e.func.id not in known
+                    and isinstance(namespace.get(e.func.id), np.ufunc) and not e.keywords
+                    and all(not isinstance(x, ast.Starred) and expr_ok(x) for x in e.args))
+        if isinstance(e, (ast.List, ast.Tuple)):
+            return isinstance(e.ctx, ast.Load) and all(expr_ok(x) for x in e.elts)
+        return False
+
+    if not fn.body or not isinstance(fn.body[-1], ast.Return):
+        return False
+    for stmt in fn.body:
+        if isinstance(stmt, ast.Assign):
+            if len(stmt.targets) != 1 or not isinstance(stmt.targets[0], ast.Name) or not expr_ok(stmt.value):
+                return False
+            name = stmt.targets[0].id
+            if name in namespace or name.startswith("__"):
+                return False
+            known.add(name)
+        elif isinstance(stmt, ast.Return):
+            if stmt is not fn.body[-1] or stmt.value is None or not expr_ok(stmt.value):
+                return False
+        else:
+            return False
+    return True
+
+
+def _source(fn: Callable) -> str | None:
+    lines = linecache.getlines(fn.__code__.co_filename)
+    return "".join(lines) or None
+
+
+def _compile_source(name: str, source: str, namespace: dict) -> Callable:
+    filename = f"<pmcal-kernel {name}>"
+    code = compile(source, filename, "exec")
+    local: dict = {}
+    exec(code, namespace, local)  # noqa: S102 - checked by check_generated: arithmetic and ufuncs only
+    linecache.cache[filename] = (len(source), None, source.splitlines(True), filename)
+    return local["_lambdifygenerated"]
+
+
+def _store_kernels(key: str, fns: dict[str, Callable]) -> None:
+    """Write the generated sources, if every one passes :func:`check_generated`."""
+    from . import _cache
+
+    if not _cache.enabled():
+        return
+    ns = _namespace()
+    sources = {}
+    for name, fn in fns.items():
+        src = _source(fn)
+        if src is None or not check_generated(src, ns):
+            return  # something pmcal will not re-execute: built fresh every time
+        sources[name] = src
+    _cache.store("kernels", key, {"functions": sources})
+
+
+def _load_kernels(key: str) -> dict[str, Callable] | None:
+    """The cached functions of ``key``, or None when missing or when any source fails its check."""
+    from . import _cache
+
+    content = _cache.load("kernels", key)
+    if not isinstance(content, dict) or not isinstance(content.get("functions"), dict):
+        return None
+    ns = _namespace()
+    out = {}
+    for name, src in content["functions"].items():
+        if not isinstance(src, str) or not check_generated(src, ns):
+            _cache.STATS["stale"] += 1
+            return None
+        out[name] = _compile_source(name, src, ns)
+    return out
 
 
 def stack_columns(values, shape: tuple[int, ...]) -> np.ndarray:

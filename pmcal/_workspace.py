@@ -474,42 +474,132 @@ def inscribed_radius(
 
     Usable: every leg reaches it in the working mode, the conditioning index is at least
     ``margin`` (and positive), and the assembly mode is that of the centre. Found by marching
-    along ``directions`` rays from the centre and bisecting the first unusable step to ``tol``.
-    Returns 0 when the centre itself is unusable.
+    along ``directions`` rays from the centre in steps of ``step`` (each ray stops at its first
+    unusable step) and bisecting that step to ``tol``, then refining between the four shortest
+    rays. Returns 0 when the centre itself is unusable.
     """
-    c = np.asarray(center, dtype=float)
-    if not model.usable(c[None, :], params, margin, reference=c)[0]:
-        return 0.0
-    sign = model.assembly_sign(c, params)
+    return float(_inscribed_radii(model, params, [center], margin, directions, r_max, step, tol)[0])
 
-    def ray_distances(t: np.ndarray) -> np.ndarray:
-        u = np.column_stack([np.cos(t), np.sin(t)])
-        radii = np.arange(step, r_max + step, step)
-        pts = c + (radii[None, :, None] * u[:, None, :]).reshape(-1, 2)
-        good = model.usable(pts, params, margin, sign=sign).reshape(t.size, radii.size)
-        first_bad = np.where(good.all(axis=1), radii.size, np.argmin(good, axis=1))
-        lo = np.where(first_bad > 0, radii[np.maximum(first_bad - 1, 0)], 0.0)
-        hi = np.where(first_bad < radii.size, radii[np.minimum(first_bad, radii.size - 1)], np.inf)
-        out = np.full(t.size, float(r_max))
-        fin = np.isfinite(hi)
-        lo, hi, uf = lo[fin], hi[fin], u[fin]
-        while lo.size and (hi - lo).max() > tol:
-            mid = 0.5 * (lo + hi)
-            ok = model.usable(c + mid[:, None] * uf, params, margin, sign=sign)
-            lo = np.where(ok, mid, lo)
-            hi = np.where(ok, hi, mid)
-        out[fin] = lo
+
+def _inscribed_radii(model, params, centers, margin: float, directions: int, r_max: float, step: float,
+                     tol: float) -> np.ndarray:
+    """:func:`inscribed_radius` of several centres, their rays searched together (same numbers)."""
+    cs = [np.asarray(c, dtype=float) for c in centers]
+    out = np.zeros(len(cs))
+    live = [i for i, c in enumerate(cs) if model.usable(c[None, :], params, margin, reference=c)[0]]
+    if not live:
         return out
-
+    signs = [model.assembly_sign(cs[i], params) for i in live]
     t = np.linspace(0.0, 2 * np.pi, directions, endpoint=False)
-    dist = ray_distances(t)
+    radii = np.arange(step, r_max + step, step)
+    # every centre's rays at once (one group per centre: each group bisects as long as it needs)
+    dist = _ray_distances(model, params, margin, [cs[i] for i in live], signs, [t] * len(live), radii, r_max, tol)
     # refine between rays around the few shortest ones (the minimum may fall between rays)
     dt = 2 * np.pi / directions
-    best = float(dist.min())
-    for i in np.argsort(dist)[:4]:
-        fine = t[i] + np.linspace(-dt, dt, 41)
-        best = min(best, float(ray_distances(fine).min()))
-    return best
+    fine_c, fine_s, fine_t, owner = [], [], [], []
+    for j, i in enumerate(live):
+        for r in np.argsort(dist[j])[:4]:
+            fine_c.append(cs[i])
+            fine_s.append(signs[j])
+            fine_t.append(t[r] + np.linspace(-dt, dt, 41))
+            owner.append(j)
+    fine = _ray_distances(model, params, margin, fine_c, fine_s, fine_t, radii, r_max, tol)
+    for j, i in enumerate(live):
+        best = float(dist[j].min())
+        for g in np.flatnonzero(np.array(owner) == j):
+            best = min(best, float(fine[g].min()))
+        out[i] = best
+    return out
+
+
+def _bisecting(g: np.ndarray, lo: np.ndarray, hi: np.ndarray, tol: float, n_groups: int) -> np.ndarray:
+    """The brackets still bisected: those of the groups whose widest bracket exceeds ``tol``."""
+    width = np.zeros(n_groups)
+    np.maximum.at(width, g, hi - lo)
+    return np.flatnonzero(width[g] > tol)
+
+
+def _ray_distances(model, params, margin: float, centers: list, signs: list, angles: list, radii: np.ndarray,
+                   r_max: float, tol: float) -> list[np.ndarray]:
+    """Distance to the first unusable pose along rays, one group of rays per (centre, sign, angles).
+
+    Marches the radii in blocks, each ray stopping at its first unusable radius, then bisects
+    ``[last usable, first unusable]`` of every ray of a group while the group's widest bracket
+    exceeds ``tol``. Poses are tested independently, so the numbers equal marching each group
+    alone over every radius.
+    """
+    sizes = [a.size for a in angles]
+    gid = np.repeat(np.arange(len(angles)), sizes)
+    t = np.concatenate(angles)
+    u = np.column_stack([np.cos(t), np.sin(t)])
+    c = np.concatenate([np.broadcast_to(cg, (n, 2)) for cg, n in zip(centers, sizes)])
+    s = np.array(signs, dtype=object)[gid]
+    n_rays, n_r = t.size, radii.size
+
+    distinct = list(dict.fromkeys(signs))
+
+    def usable(pts: np.ndarray, rays: np.ndarray) -> np.ndarray:
+        if len(distinct) == 1:
+            return model.usable(pts, params, margin, sign=distinct[0])
+        ok = np.zeros(rays.size, bool)
+        ray_sign = s[rays]
+        for sg in distinct:
+            sel = np.flatnonzero(ray_sign == sg)
+            ok[sel] = model.usable(pts[sel], params, margin, sign=sg)
+        return ok
+
+    first_bad = np.full(n_rays, n_r)
+    active = np.arange(n_rays)
+    j0, block = 0, 8
+    while active.size and j0 < n_r:
+        j1 = min(j0 + block, n_r)
+        pts = c[active][:, None, :] + radii[None, j0:j1, None] * u[active][:, None, :]
+        k = j1 - j0
+        good = usable(pts.reshape(-1, 2), np.repeat(active, k)).reshape(active.size, k)
+        hit = ~good.all(axis=1)
+        first_bad[active[hit]] = j0 + np.argmin(good[hit], axis=1)
+        active = active[~hit]
+        j0, block = j1, min(2 * block, 64)
+    lo = np.where(first_bad > 0, radii[np.maximum(first_bad - 1, 0)], 0.0)
+    hi = np.where(first_bad < n_r, radii[np.minimum(first_bad, n_r - 1)], np.inf)
+    dist = np.full(n_rays, float(r_max))
+    fin = np.flatnonzero(np.isfinite(hi))
+    lo, hi = lo[fin], hi[fin]
+    g = gid[fin]
+    levels = 2  # bisection levels evaluated per call: every midpoint they may need, 2**levels - 1 per ray
+    while fin.size:
+        go = _bisecting(g, lo, hi, tol, len(angles))
+        if go.size == 0:
+            break
+        # the midpoints of the next `levels` bisections of every bracket, whichever way each goes
+        los, his = [lo[go]], [hi[go]]
+        mids = []
+        for _ in range(levels):
+            m = [0.5 * (a + b) for a, b in zip(los, his)]
+            mids.extend(m)
+            los, his = [x for a, mm in zip(los, m) for x in (a, mm)], [x for mm, b in zip(m, his) for x in (mm, b)]
+        mids_arr = np.stack(mids, axis=1)  # (rays, 2**levels - 1), breadth first
+        rays = np.repeat(fin[go], mids_arr.shape[1])
+        ok_all = usable(c[rays] + mids_arr.reshape(-1)[:, None] * u[rays], rays).reshape(mids_arr.shape)
+        node = np.zeros(go.size, int)  # position in the breadth-first tree of each ray's next midpoint
+        for level in range(levels):
+            if level:
+                go_level = _bisecting(g, lo, hi, tol, len(angles))
+                keep = np.isin(go, go_level)
+            else:
+                keep = np.ones(go.size, bool)
+            if not keep.any():
+                break
+            idx = np.flatnonzero(keep)
+            mid = mids_arr[idx, node[idx]]
+            ok = ok_all[idx, node[idx]]
+            gi = go[idx]
+            lo[gi] = np.where(ok, mid, lo[gi])
+            hi[gi] = np.where(ok, hi[gi], mid)
+            node[idx] = 2 * node[idx] + 1 + ok  # left child (first unusable half) or right child
+            go, node = go[idx], node[idx]
+    dist[fin] = lo
+    return [dist[gid == i] for i in range(len(angles))]
 
 
 def maximal_inscribed_disc(
@@ -538,6 +628,10 @@ def maximal_inscribed_disc(
         robot whose limits (cable tension) pmcal does not model; give a fixed
         :class:`DiscWorkspace` or :class:`BoxWorkspace` then.
     """
+    key = _disc_key(model, params, margin, axis_point, axis_direction, span, coarse, directions, r_max)
+    cached = _cached_disc(key, margin)
+    if cached is not None:
+        return cached
     p0 = np.asarray(axis_point, float)
     d = np.asarray(axis_direction, float)
     d = d / np.linalg.norm(d)
@@ -546,7 +640,7 @@ def maximal_inscribed_disc(
         return inscribed_radius(model, params, p0 + s * d, margin, directions=directions, r_max=r_max)
 
     ss = np.linspace(span[0], span[1], coarse)
-    rs = np.array([radius(s) for s in ss])
+    rs = _inscribed_radii(model, params, [p0 + s * d for s in ss], margin, directions, r_max, 0.02, 1e-7)
     if rs.max() <= 0:
         raise WorkspaceError(
             f"{model.name}: no usable pose on the symmetry axis for margin {margin}; lower the margin"
@@ -576,4 +670,58 @@ def maximal_inscribed_disc(
             f"nothing pmcal models (reach, conditioning margin {margin}, assembly mode) bounds the workspace there; "
             "use a fixed pmcal.DiscWorkspace or pmcal.BoxWorkspace of the region your robot really uses"
         )
-    return DiscWorkspace((float(c[0]), float(c[1])), float(r_best), float(margin))
+    disc = DiscWorkspace((float(c[0]), float(c[1])), float(r_best), float(margin))
+    if key is not None:
+        from . import _cache
+
+        _cache.store("workspaces", key, {"center": list(disc.center), "radius": disc.radius, "margin": disc.margin})
+    return disc
+
+
+def _disc_key(model, params, margin, axis_point, axis_direction, span, coarse, directions, r_max) -> str | None:
+    """The cache key of a maximal inscribed disc, or None when it cannot be keyed (then it is not cached).
+
+    Only the kinematics of pmcal's own model (or the context a workspace callback receives)
+    are keyed: the leg template's symbolic content, the working mode, the conditioning's
+    homogenisation, the Newton settings, the parameters, the margin, every search option and
+    the source of the modules that compute it.
+    """
+    from . import _cache
+    from ._model import KinematicModel
+    from ._parameters import ParameterSet
+    from ._symbolic import kernel_key
+
+    base = model._model if type(model) is WorkspaceContext else model
+    if type(base) is not KinematicModel or not isinstance(params, ParameterSet) or not _cache.enabled():
+        return None
+    spec = base.spec
+    try:
+        options = [float(margin), [float(v) for v in axis_point], [float(v) for v in axis_direction],
+                   [float(v) for v in span], int(coarse), int(directions), float(r_max)]
+    except (TypeError, ValueError):
+        return None
+    return _cache.key_of(
+        "workspace-disc", kernel_key(spec), spec.working_mode, spec.characteristic_length,
+        [c.unit for c in spec.pose], [base.newton_tol, base.newton_max_iter], list(params.legs), list(params.names),
+        params.array.tolist(), options, _cache.source_digest("_workspace", "_model"),
+    )
+
+
+def _cached_disc(key: str | None, margin: float) -> DiscWorkspace | None:
+    """The cached disc of ``key`` if its entry holds three finite numbers and the right margin."""
+    if key is None:
+        return None
+    from . import _cache
+
+    content = _cache.load("workspaces", key)
+    try:
+        center = [float(v) for v in content["center"]]  # type: ignore[index]
+        radius, m = float(content["radius"]), float(content["margin"])  # type: ignore[index]
+    except (TypeError, KeyError, ValueError):
+        if content is not None:
+            _cache.STATS["stale"] += 1
+        return None
+    if len(center) != 2 or not np.isfinite([*center, radius]).all() or radius <= 0 or m != float(margin):
+        _cache.STATS["stale"] += 1
+        return None
+    return DiscWorkspace((center[0], center[1]), radius, m)

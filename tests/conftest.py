@@ -2,12 +2,43 @@
 
 from __future__ import annotations
 
+import os
+import shutil
+import tempfile
+
 import pytest
 
 import pmcal
 from pmcal._io import write_measurements
 from pmcal._pipeline import CalibrationProtocol
 from pmcal._simulation import VirtualMechanism
+
+_CACHE_ENV = ("PMCAL_CACHE_DIR", "PMCAL_NO_CACHE")
+_saved_env: dict[str, str | None] = {}
+
+
+def pytest_configure(config):
+    """Point pmcal's on-disk cache at a throw-away folder: the tests never write to the real home.
+
+    Set in the environment, so subprocesses and executor workers started by the tests use it too.
+    """
+    for name in _CACHE_ENV:
+        _saved_env[name] = os.environ.get(name)
+    folder = tempfile.mkdtemp(prefix="pmcal-test-cache-")
+    os.environ["PMCAL_CACHE_DIR"] = folder
+    os.environ.pop("PMCAL_NO_CACHE", None)
+    config._pmcal_cache_dir = folder
+
+
+def pytest_unconfigure(config):
+    folder = getattr(config, "_pmcal_cache_dir", None)
+    if folder:
+        shutil.rmtree(folder, ignore_errors=True)
+    for name, value in _saved_env.items():
+        if value is None:
+            os.environ.pop(name, None)
+        else:
+            os.environ[name] = value
 
 
 @pytest.fixture(scope="session")
