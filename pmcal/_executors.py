@@ -11,7 +11,6 @@ from __future__ import annotations
 import contextlib
 import os
 from collections.abc import Iterator
-from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 from .exceptions import DataError, PmcalError
@@ -51,6 +50,7 @@ def make_executor(kind: str = "serial", *, workers: int | None = None, scheduler
         return
     if kind == "process":
         import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
 
         with ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn")) as pool:
             yield pool

@@ -19,7 +19,6 @@ import numpy as np
 from .._io import read_measurements, read_parameters, write_parameters, write_plan
 from .._registry import build_model
 from .._types import NoiseModel
-from .._workflow import design_plan, evaluate_parameters, identify_measurements, predicted_error_map
 from ..exceptions import DataError
 from ._choices import add_criterion, add_method, add_strategy
 from ._model_args import add_mechanism_arguments, model_from
@@ -94,6 +93,8 @@ def _nominal(model, path):
 
 def cmd_design(args: argparse.Namespace) -> int:
     """Design a plan and write it."""
+    from .._workflow import design_plan  # the library is imported by the command that uses it (fast start-up)
+
     model = model_from(args)
     nominal = _nominal(model, args.nominal)
     poses, legs, commands = design_plan(model, strategy=args.strategy, poses_per_leg=args.poses_per_leg,
@@ -120,6 +121,8 @@ def _noise(model, args) -> NoiseModel | None:
 
 def cmd_identify(args: argparse.Namespace) -> int:
     """Identify from a measurement file and write the calibrated parameter file."""
+    from .._workflow import identify_measurements
+
     model = model_from(args)
     nominal = _nominal(model, args.nominal)
     meas = read_measurements(args.measurements, model)
@@ -184,6 +187,8 @@ def _plot(directory: str, model, grid, err) -> str | None:
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     """Evaluate a calibrated parameter file."""
+    from .._workflow import evaluate_parameters, predicted_error_map
+
     model = build_model(args.mechanism)
     params, cov = read_parameters(args.params, model)
     meas = read_measurements(args.measurements, model) if args.measurements else None

@@ -13,20 +13,21 @@ import math
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .._executors import EXECUTORS, make_executor
 from .._model import KinematicModel
-from .._pipeline import COMPARED, CalibrationResult
 from .._registry import build_model
 from .._strategies import STRATEGIES as STRATEGY_TABLE
-from .._studies import real_parameters, run_simulation, stated_noise
 from .._types import NoiseModel
 from ..exceptions import DataError
 from ._choices import add_criterion, add_method, add_strategy
 from ._model_args import add_mechanism_arguments, model_from
+
+if TYPE_CHECKING:  # pragma: no cover - the orchestrator is imported by the commands that run it (fast start-up)
+    from .._pipeline import CalibrationResult
 
 __all__ = ["register", "cmd_simulate", "cmd_compare", "cmd_demo", "format_summary", "format_compare"]
 _DEMO_MECHANISM = "planar-5r"
@@ -222,6 +223,8 @@ def format_summary(model: KinematicModel, results: dict[str, CalibrationResult],
 
 def _simulation_doc(model: KinematicModel, results: dict[str, CalibrationResult], seed: int, noise: NoiseModel,
                     real_info: dict, margin: float | None) -> dict:
+    from .._studies import stated_noise
+
     first = next(iter(results.values()))
     return {
         "mechanism": model.name,
@@ -254,6 +257,9 @@ def _have_matplotlib() -> bool:
 # -- commands ----------------------------------------------------------------------------------
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Calibrate a virtual mechanism and print the summary (or JSON)."""
+    from .._pipeline import COMPARED
+    from .._studies import real_parameters, run_simulation
+
     model = model_from(args)
     _check_counts(model, args.poses_per_leg)
     noise = _noise(model, args.noise)
@@ -356,6 +362,7 @@ def format_compare(mc) -> str:
 def cmd_compare(args: argparse.Namespace) -> int:
     """Monte Carlo comparison of the strategies."""
     from .._montecarlo import monte_carlo
+    from .._studies import stated_noise
 
     model = model_from(args)
     _check_counts(model, args.poses_per_leg)
@@ -384,6 +391,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 def cmd_demo(args: argparse.Namespace) -> int:
     """The paper's 5R study on the embedded defaults."""
+    from .._pipeline import COMPARED
+    from .._studies import real_parameters, run_simulation
+
     t0 = time.perf_counter()
     model = build_model(_DEMO_MECHANISM)
     noise = NoiseModel(pose=_DEMO_SIGMA, joint=_DEMO_SIGMA)
