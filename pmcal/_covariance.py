@@ -44,10 +44,16 @@ def inverse_spd(M: np.ndarray) -> np.ndarray:
 def information(A: np.ndarray, S: np.ndarray | None = None) -> np.ndarray:
     """``sum_j A_j^T S_j^-1 A_j`` (``S = I`` when omitted: the unweighted normal matrix)."""
     if S is None:
-        return np.einsum("...nip,...niq->...pq", A, A)
+        return _gram(A, A)
     L = np.linalg.cholesky(S)
     white = np.linalg.solve(L, A)  # L^-1 A_j
-    return np.einsum("...nip,...niq->...pq", white, white)
+    return _gram(white, white)
+
+
+def _gram(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``sum_j A_j^T B_j`` over the poses and residuals of ``(..., N, L, p)`` stacks, by one matrix product."""
+    shape = (*A.shape[:-3], A.shape[-3] * A.shape[-2])
+    return np.swapaxes(A.reshape(*shape, A.shape[-1]), -1, -2) @ B.reshape(*shape, B.shape[-1])
 
 
 def cramer_rao(A: np.ndarray, S: np.ndarray) -> np.ndarray:
@@ -58,7 +64,7 @@ def cramer_rao(A: np.ndarray, S: np.ndarray) -> np.ndarray:
 def sandwich(A: np.ndarray, S: np.ndarray) -> np.ndarray:
     """Covariance of ordinary least squares under the noise ``S``: ``H^-1 A^T S A H^-1``."""
     H_inv = inverse_spd(information(A))
-    meat = np.einsum("...nip,...nij,...njq->...pq", A, S, A)
+    meat = _gram(A, S @ A)
     return H_inv @ meat @ H_inv
 
 

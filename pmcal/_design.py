@@ -43,6 +43,7 @@ from ._criteria import (
     get_criterion,
     register_criterion,
 )
+from ._threads import small_problems
 from .exceptions import DataError, IdentifiabilityError
 
 __all__ = [
@@ -597,6 +598,7 @@ def _fast_scorer(
     return criterion.scorer(blocks, scale, prediction)
 
 
+@small_problems
 def exchange_design(
     pool: Any,
     n_poses: int,

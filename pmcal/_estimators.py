@@ -151,41 +151,50 @@ class GaussNewton(Estimator):
     description = "Gauss-Newton (the paper's Eq. 14), steps by QR least squares"
 
     def fit(self, problem: LeastSquaresProblem, z0: np.ndarray) -> EstimatorFit:
-        """Iterate ``z += lstsq(A, b)`` until the step is below ``xtol`` (each problem on its own)."""
+        """Iterate ``z += lstsq(A, b)`` until the step is below ``xtol`` (each problem on its own).
+
+        Only the problems still iterating are linearised when the problem offers
+        ``subset(indices)`` (a batch of those problems); the numbers are the same either way.
+        """
         z = np.array(z0, dtype=float)
         T = z.shape[0]
-        active = np.ones(T, bool)
         success = np.zeros(T, bool)
         diverged = np.zeros(T, bool)
         iterations = np.zeros(T, int)
         status = ["maximum number of iterations reached"] * T
-        b, A, valid = problem.linearize(z, self.weighted)
+        subset = getattr(problem, "subset", None)
+
+        def linearize(idx: np.ndarray):
+            if subset is None or idx.size == T:
+                b, A, valid = problem.linearize(z, self.weighted)
+                return (b, A, valid) if idx.size == T else (b[idx], A[idx], valid[idx])
+            return subset(idx).linearize(z[idx], self.weighted)
+
+        idx = np.arange(T)  # the problems still iterating
+        b, A, valid = linearize(idx)
         for it in range(1, self.max_iter + 1):
-            bad = active & ~valid
-            for t in np.flatnonzero(bad):
+            for t in idx[~valid]:
                 status[t] = f"diverged: the residuals cannot be evaluated after iteration {it - 1}"
-            diverged |= bad
-            active &= valid
-            if not active.any():
+            diverged[idx[~valid]] = True
+            idx, b, A = idx[valid], b[valid], A[valid]
+            if not idx.size:
                 break
             step = _lstsq(A, b)
             finite = np.isfinite(step).all(axis=1)
-            for t in np.flatnonzero(active & ~finite):
+            for t in idx[~finite]:
                 status[t] = f"diverged: non-finite Gauss-Newton step at iteration {it}"
-            diverged |= active & ~finite
-            active &= finite
-            step[~active] = 0.0
-            z = z + step
-            iterations[active] = it
-            done = active & self._small(step, z)
-            for t in np.flatnonzero(done):
+            diverged[idx[~finite]] = True
+            idx, step = idx[finite], step[finite]
+            z[idx] = z[idx] + step
+            iterations[idx] = it
+            done = self._small(step, z[idx])
+            for t in idx[done]:
                 status[t] = f"converged: step below xtol={self.xtol:g}"
-            success |= done
-            active &= ~done
-            if not active.any():
+            success[idx[done]] = True
+            idx = idx[~done]
+            if not idx.size:
                 break
-            b, A, valid = problem.linearize(z, self.weighted)
-            valid = valid | ~active  # finished problems stay valid
+            b, A, valid = linearize(idx)
         return EstimatorFit(z, iterations, success, tuple(status), diverged)
 
 

@@ -24,6 +24,7 @@ import numpy as np
 from . import _covariance
 from ._estimators import Estimator, EstimatorFit, get_estimator
 from ._model import KinematicModel
+from ._threads import small_problems
 from ._types import NoiseModel
 from .exceptions import ConvergenceError, DataError, IdentifiabilityError, NotFittedError, UnreachablePoseError
 
@@ -270,6 +271,14 @@ class JointSpaceProblem:
         other.n_trials = 1
         return other
 
+    def subset(self, trials: np.ndarray) -> JointSpaceProblem:
+        """The problem of the data sets ``trials`` (indices), in that order (estimators drop finished ones)."""
+        other = object.__new__(JointSpaceProblem)
+        other.__dict__.update(self.__dict__)
+        other.poses, other.joints, other.x0 = self.poses[trials], self.joints[trials], self.x0[trials]
+        other.n_trials = len(trials)
+        return other
+
     @property
     def n_unknowns(self) -> int:
         """Number of unknowns per data set."""
@@ -285,10 +294,11 @@ class JointSpaceProblem:
         x[:, :, self.free] = np.asarray(z, float).reshape(self.n_trials, len(self.legs), self.free.size)
         return x
 
-    def evaluate(self, z: np.ndarray):
+    def evaluate(self, z: np.ndarray, noise: bool = True):
         """Residuals ``e (T, N, L)``, ``C (T, N, L, n_params)``, ``S (T, N, L, L)`` and ``reached (T, N, L)``.
 
         ``C`` holds every parameter's column; the unknowns are its free ones (``C[..., self.free]``).
+        With ``noise=False`` the noise covariance is not computed (``S`` is None).
         """
         T, N, L = self.n_trials, self.n_poses, len(self.legs)
         x = self.full(z)
@@ -303,6 +313,8 @@ class JointSpaceProblem:
             C[..., i, :] = Ci
             G[..., i, :] = Gi
             reached[..., i] = ok & np.isfinite(Ci).all(axis=-1) & np.isfinite(Gi).all(axis=-1)
+        if not noise:
+            return e, C, None, reached
         S = self.sq**2 * np.eye(L) + np.einsum("tnim,m,tnjm->tnij", G, self.sp**2, G)
         return e, C, S, reached
 
@@ -332,7 +344,7 @@ class JointSpaceProblem:
 
     def linearize(self, z: np.ndarray, weighted: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(b (T, N L), A (T, N L, p), valid (T,))`` for an estimator (see :mod:`pmcal._estimators`)."""
-        e, C, S, reached = self.evaluate(z)
+        e, C, S, reached = self.evaluate(z, noise=weighted)
         valid = reached.all(axis=(1, 2))
         A = self.stacked(C)
         if weighted:
@@ -444,6 +456,7 @@ def _solve(problem: JointSpaceProblem, estimator: Estimator) -> _Solution:
     return _Solution(problem, fit, problem.full(fit.z), e, C, S, cov, crb, white, valid)
 
 
+@small_problems
 def identify(
     model: KinematicModel,
     legs: Sequence[int | str],
@@ -618,6 +631,7 @@ class LegIdentifier:
         return self._check().std
 
 
+@small_problems
 def identify_batch(
     model: KinematicModel,
     leg: int | str | Sequence[int | str],

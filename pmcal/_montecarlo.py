@@ -22,6 +22,7 @@ from ._pipeline import COMPARED, CalibrationProtocol, Plan, SerialExecutor, _str
 from ._progress import Progress
 from ._simulation import VirtualMechanism, disturbed_parameters
 from ._strategies import Strategy, get_strategy
+from ._threads import small_problems
 from ._types import NoiseModel
 from .exceptions import DataError
 
@@ -137,28 +138,38 @@ class MonteCarloResult:
 
 
 def _trial_measurements(model: KinematicModel, proto: CalibrationProtocol, plan: Plan, trials: list[int],
-                        truths: list[ParameterSet], cfg: dict) -> list[Measurements]:
+                        truths: list[ParameterSet], cfg: dict) -> tuple[np.ndarray, np.ndarray, Measurements]:
     """Every trial's measurements of a plan, drawn from the streams ``(seed, 6, trial, strategy, task)``.
 
-    With fixed real parameters the noise-free readings and reached poses are computed once and
-    only the noise is drawn per trial (the same numbers as simulating each trial on its own).
+    Returns the measured poses ``(T, N, m)`` and joint readings ``(T, N, n_legs)`` of the
+    trials, stacked, and the first trial's :class:`Measurements` (the layout of the rows: their
+    tags). With fixed real parameters the noise-free readings and reached poses are computed
+    once and only the noise is drawn per trial (the same numbers as simulating each trial on
+    its own).
     """
     seed, noise = cfg["seed"], cfg["noise"]
     stream = proto.strategy.stream
-    parts: list[list[Measurements]] = [[] for _ in trials]
+    P, Q, tags = [], [], []
     for task in plan.tasks:
         poses = plan.designs[task.name][0]
-        tags = np.full(poses.shape[0], task.tag)
+        tags.append(np.full(poses.shape[0], task.tag))
         seeds = [_stream(seed, 6, t, stream, *task.trial_key) for t in trials]
         if cfg["real_sigma"]:
-            draws = [VirtualMechanism(model, tr, noise).measure(poses, tags, sd) for tr, sd in zip(truths, seeds)]
+            draws = [VirtualMechanism(model, tr, noise).measure_arrays(poses, [sd]) for tr, sd in zip(truths, seeds)]
+            r, q = np.concatenate([d[0] for d in draws]), np.concatenate([d[1] for d in draws])
         else:
-            draws = VirtualMechanism(model, truths[0], noise).measure_many(poses, tags, seeds)
-        for i, m in enumerate(draws):
-            parts[i].append(m)
-    return [Measurements.concatenate(p) for p in parts]
+            r, q = VirtualMechanism(model, truths[0], noise).measure_arrays(poses, seeds)
+        P.append(r)
+        Q.append(q)
+    poses, joints = np.concatenate(P, axis=1), np.concatenate(Q, axis=1)
+    layout = Measurements(poses[0], joints[0], np.concatenate(tags), "simulation")
+    if not (np.isfinite(poses).all() and np.isfinite(joints).all()):
+        bad = int(np.flatnonzero(~(np.isfinite(poses).all(axis=(1, 2)) & np.isfinite(joints).all(axis=(1, 2))))[0])
+        Measurements(poses[bad], joints[bad], layout.leg, f"simulation, trial {trials[bad]}")  # names the value
+    return poses, joints, layout
 
 
+@small_problems
 def _chunk(model: KinematicModel, protocols: dict[str, CalibrationProtocol], plans: dict[str, Plan], chunk: range,
            cfg: dict, grid) -> list[dict]:
     """Several trials of every strategy in one task, identified together.
@@ -174,10 +185,10 @@ def _chunk(model: KinematicModel, protocols: dict[str, CalibrationProtocol], pla
     T = len(trials)
     rows: list[dict] = [{} for _ in trials]
     for name, proto in protocols.items():
-        measured = _trial_measurements(model, proto, plans[name], trials, truths, cfg)
+        poses, joints, layout = _trial_measurements(model, proto, plans[name], trials, truths, cfg)
         est, std, crb = np.empty((T, L, n)), np.empty((T, L, n)), np.empty((T, L, n))
         ok = np.ones(T, bool)
-        for res in proto.identify_batch(measured).values():
+        for res in proto._identify_arrays(poses, joints, layout).values():
             legs = list(res["legs"])
             est[:, legs] = res["x"].reshape(T, len(legs), n)
             std[:, legs] = res["std"].reshape(T, len(legs), n)

@@ -35,6 +35,7 @@ from ._measurements import Measurements, MeasurementSource
 from ._model import KinematicModel
 from ._parameters import ParameterSet
 from ._strategies import DesignTask, Strategy, Subproblem, get_strategy
+from ._threads import small_problems
 from ._types import NoiseModel
 from .exceptions import DataError, IdentifiabilityError, UnreachablePoseError
 
@@ -429,6 +430,7 @@ class CalibrationProtocol:
         task = get_strategy("traditional").design_tasks(self.model, self.poses_per_leg)[0]
         return self.design_task(pool, task)
 
+    @small_problems
     def plan(self) -> Plan:
         """Every design task of the strategy, run on one candidate pool."""
         pool = self.candidates()
@@ -532,6 +534,7 @@ class CalibrationProtocol:
         return {"pool": pool, "design": design, "measure": measure, "identify": identify_, "update": update,
                 "evaluate": evaluate}
 
+    @small_problems
     def run(self, source: MeasurementSource, *, real: ParameterSet | None = None,
             initial: ParameterSet | None = None) -> CalibrationResult:
         """Run the whole protocol against a measurement source.
@@ -558,6 +561,7 @@ class CalibrationProtocol:
         designed = {t.name: results[f"design:{t.name}"][0] for t in tasks}
         return self._result(g, results, measured, real, initial, designed, seed=self.seed)
 
+    @small_problems
     def calibrate(self, measurements: Measurements, *, initial: ParameterSet | None = None,
                   real: ParameterSet | None = None) -> CalibrationResult:
         """Identify from given measurements (e.g. read from a file): the graph's identify and update tasks.
@@ -642,11 +646,16 @@ class CalibrationProtocol:
         dict
             Per problem name: the arrays of :func:`pmcal.identify_batch` and ``legs``.
         """
-        initial = initial or self.model.nominal
-        out = {}
         P = np.stack([m.poses for m in measurements])
         Q = np.stack([m.joints for m in measurements])
-        for sub in self.strategy.subproblems(self.model, measurements[0]):
+        return self._identify_arrays(P, Q, measurements[0], initial)
+
+    def _identify_arrays(self, P: np.ndarray, Q: np.ndarray, layout: Measurements,
+                         initial: ParameterSet | None = None) -> dict[str, dict]:
+        """:meth:`identify_batch` of stacked poses ``(T, N, m)`` and readings ``(T, N, n_legs)``; ``layout`` gives the rows' tags."""
+        initial = initial or self.model.nominal
+        out = {}
+        for sub in self.strategy.subproblems(self.model, layout):
             legs = list(sub.legs)
             res = identify_batch(self.model, legs, P[:, sub.rows], Q[:, sub.rows][:, :, legs], initial.array[legs],
                                  method=self.estimator, noise=self.noise)

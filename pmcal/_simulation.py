@@ -98,16 +98,26 @@ class VirtualMechanism:
 
         Each is the same as ``measure(poses, leg, seed)``.
         """
+        noisy_r, noisy_q = self.measure_arrays(poses, seeds)
+        return [Measurements(r, q, np.asarray(leg, int), "simulation") for r, q in zip(noisy_r, noisy_q)]
+
+    def measure_arrays(self, poses: np.ndarray, seeds) -> tuple[np.ndarray, np.ndarray]:
+        """The measured poses ``(S, N, m)`` and joint readings ``(S, N, n_legs)`` of :meth:`measure_many`, stacked.
+
+        One row per seed, the true poses computed once; the numbers of ``measure_many``
+        without a :class:`Measurements` per seed (the Monte Carlo's batched path).
+        """
         poses = np.asarray(poses, float)
         q, true = self.true_poses(poses)
         sp = np.broadcast_to(np.asarray(self.noise.pose, float), (self.model.n_pose,))
-        out = []
-        for seed in seeds:
+        seeds = list(seeds)
+        noisy_r = np.empty((len(seeds), *true.shape))
+        noisy_q = np.empty((len(seeds), *q.shape))
+        for i, seed in enumerate(seeds):
             rng = np.random.default_rng(as_seed_sequence(seed))
-            noisy_r = true + rng.normal(size=true.shape) * sp
-            noisy_q = q + rng.normal(size=q.shape) * float(self.noise.joint)
-            out.append(Measurements(noisy_r, noisy_q, np.asarray(leg, int), "simulation"))
-        return out
+            noisy_r[i] = true + rng.normal(size=true.shape) * sp
+            noisy_q[i] = q + rng.normal(size=q.shape) * float(self.noise.joint)
+        return noisy_r, noisy_q
 
 
 def zero_noise_recovery_error(model: KinematicModel, seed: int = 0) -> float:

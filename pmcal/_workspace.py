@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ._deprecation import warn_deprecated
+from ._threads import small_problems
 from .exceptions import WorkspaceError
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -602,6 +603,7 @@ def _ray_distances(model, params, margin: float, centers: list, signs: list, ang
     return [dist[gid == i] for i in range(len(angles))]
 
 
+@small_problems
 def maximal_inscribed_disc(
     model: KinematicModel | WorkspaceContext,
     params: ParameterSet,
