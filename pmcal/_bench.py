@@ -8,24 +8,35 @@ designs, parameter errors, kernel differences).
 
 Benchmarks
 ----------
-* pose design: :func:`pmcal._bench_design.bench_design` (whole Woodbury exchange against the
-  same exchange rescoring every candidate by SVD, batched in numpy and in a Python loop), and
-  one add-step of the exchange against a Python loop computing an SVD per candidate;
-* identification: pmcal's per-leg Gauss-Newton (analytic Jacobians, divide and conquer) on the
-  planar 5R against ``scipy.optimize.least_squares`` with a finite-difference Jacobian on the
-  stacked 12-parameter problem written by hand in numpy;
-* divide and conquer against one stacked dense solve, as the number of legs grows (a synthetic
-  2-D cable array with L identical legs);
-* Monte Carlo trials per second against re-running the protocol (redesigning) per trial;
-* framework overhead: ``identification_jacobian`` against a hand-written numpy kernel, and the
-  time to build the 5R model from its sympy specification.
+Each baseline is what a competent user would write for the same computation; where pmcal is
+slower the detail says so.
+
+* pose design: :func:`pmcal._bench_design.bench_design` (whole exchanges against the same
+  exchange scoring every candidate by one batched ``np.linalg.slogdet``, and a 10^6-candidate
+  pool), and one add-step: Fedorov's bookkeeping (the rank-2b update of every candidate's
+  ``B_c M^-1 B_c^T`` after an exchange, then the scores) against the batched slogdet scores;
+* identification: pmcal's per-leg Gauss-Newton (divide and conquer, with covariance, CRB and
+  identifiability report) on the planar 5R against ``scipy.optimize.least_squares`` on the same
+  two per-leg problems with the same hand-written analytic Jacobian;
+* divide and conquer as the number of legs grows (a synthetic 2-D cable array with L legs):
+  the Gauss-Newton step of the L per-leg problems as pmcal's estimator takes it (batched QR
+  least squares) against the normal equations solved by one ``np.linalg.solve`` on the
+  ``(L, n, n)`` stack; the detail adds the stacked dense solve of the traditional method;
+* the Monte Carlo: :func:`pmcal._bench_montecarlo.bench_monte_carlo` (cost per trial against
+  the same study hand-written in batched numpy, statistics compared);
+* the executors: serial, process pool and Dask for ``monte_carlo``, with their break-even trial
+  counts;
+* framework overhead: ``identification_jacobian`` against a hand-written numpy kernel;
+* start-up: :func:`pmcal._bench_startup.bench_startup` (fresh processes against the import floor).
 
 Run ``pmcal bench`` (``--quick`` for a smoke run, ``--json`` for a JSON document).
 """
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -36,13 +47,15 @@ import numpy as np
 import sympy
 
 from . import Coordinate, IKBranch, LegData, LegTemplate, MechanismSpec, NoiseModel, Parameter
-from ._bench_design import _structured_pool, bench_design
-from ._bench_startup import bench_startup
-from ._design import _column_scale, _FastScorer, _ridge_for
+from ._bench_design import _SlogdetScorer, _slower, _structured_pool, bench_design
+from ._bench_montecarlo import bench_monte_carlo
+from ._bench_startup import bench_executors, bench_startup
+from ._criteria import FedorovScorer, get_criterion
+from ._design import _column_scale, _ridge_for
+from ._estimators import _lstsq
 from ._identify import identify
 from ._model import KinematicModel
-from ._montecarlo import monte_carlo
-from ._pipeline import COMPARED, CalibrationProtocol
+from ._pipeline import CalibrationProtocol
 from ._registry import build_model
 from ._simulation import VirtualMechanism
 from ._workspace import Workspace
@@ -60,22 +73,40 @@ def _best(fn: Callable[[], Any], repeats: int) -> tuple[float, Any]:
     return best, out
 
 
+@contextlib.contextmanager
+def _cache_off():
+    """``PMCAL_NO_CACHE=1`` for the duration (cold builds)."""
+    old = os.environ.get("PMCAL_NO_CACHE")
+    os.environ["PMCAL_NO_CACHE"] = "1"
+    try:
+        yield
+    finally:
+        if old is None:
+            os.environ.pop("PMCAL_NO_CACHE", None)
+        else:
+            os.environ["PMCAL_NO_CACHE"] = old
+
+
 def _entry(name: str, baseline: str, ratio: float, detail: str) -> dict:
     return {"name": name, "baseline": baseline, "ratio": float(ratio), "detail": detail}
 
 
 # --------------------------------------------------------------------------------------------
-# a. pose design: one add-step against an SVD per candidate in a Python loop
+# a. pose design: one add-step, Fedorov's bookkeeping against batched slogdet scores
 # --------------------------------------------------------------------------------------------
 
 
 def bench_design_step(pool_size: int = 3000, n_params: int = 6, n_poses: int = 18, seed: int = 0,
                       quick: bool = False) -> dict:
-    """One add-step of the exchange over the pool: Woodbury scores vs a loop of SVDs.
+    """One add-step of the D-optimal exchange after an exchange: Fedorov's bookkeeping vs batched slogdet.
 
-    Both start from the exchange's first random start (same ``seed``, same draw as
-    :func:`~pmcal._design.exchange_design`) on the same column-equilibrated pool and must pick
-    the same candidate to add.
+    Both scorers start from the exchange's first random start (same ``seed``, same draw as
+    :func:`~pmcal._design.exchange_design`) on the same column-equilibrated pool, then one
+    candidate is added and one member dropped (an exchange). Timed: scoring every candidate's
+    addition from there. Fedorov's scorer first brings its stored ``B_c M^-1 B_c^T`` up to date
+    (a rank-2 update, ``O(P n b^2)``) and reads them; the baseline stacks ``M + B_c^T B_c`` for
+    every candidate and takes one batched ``np.linalg.slogdet`` (``O(P n^3)``). They must pick the
+    same candidate.
     """
     pool = _structured_pool(pool_size, n_params, seed)[:, None, :]  # (P, 1, n)
     scaled = pool / _column_scale(pool)
@@ -86,42 +117,45 @@ def bench_design_step(pool_size: int = 3000, n_params: int = 6, n_poses: int = 1
     ridge = _ridge_for(scaled, start, mean_trace)
     in_design = np.zeros(p, bool)
     in_design[start] = True
+    out = int(np.flatnonzero(~in_design)[0])  # the exchange before the timed step: add one, drop one
+    in_design[out], in_design[start[0]] = True, False
     cand = np.flatnonzero(~in_design)
+    criterion = get_criterion("O1")
+    ones = np.ones(n)
 
-    scorer = _FastScorer(scaled, "D", None)
-    scorer.reset(start, ridge)
+    def prepared(cls):
+        scorer = cls(criterion, scaled, ones, None)
+        scorer.reset(start, ridge)
+        scorer.add(out)
+        scorer.drop(int(start[0]))
+        return scorer
 
-    def fast():
-        vals = scorer.add_values(cand, start)  # absolute log det M after each addition
-        return int(cand[np.argmax(vals)]), vals
+    def timed(cls, repeats):
+        best, vals = np.inf, None
+        for _ in range(repeats):
+            scorer = prepared(cls)  # not timed
+            t0 = time.perf_counter()
+            vals = scorer.add_values(cand)
+            best = min(best, time.perf_counter() - t0)
+        return best, vals
 
-    base_rows = scaled[start, 0, :]
-    if ridge > 0.0:
-        base_rows = np.vstack([base_rows, np.sqrt(ridge) * np.eye(n)])
-
-    def loop():
-        vals = np.empty(cand.size)
-        for i, c in enumerate(cand):
-            a = np.vstack([base_rows, scaled[c]])
-            s = np.linalg.svd(a, compute_uv=False)
-            vals[i] = 2.0 * np.log(s).sum()
-        return int(cand[np.argmax(vals)]), vals
-
-    t_fast, (i_fast, v_fast) = _best(fast, 7 if not quick else 3)
-    t_loop, (i_loop, v_loop) = _best(loop, 3 if not quick else 1)
-    dv = float(np.max(np.abs(v_fast - v_loop)))
+    t_fast, v_fast = timed(FedorovScorer, 7 if not quick else 3)
+    t_base, v_base = timed(_SlogdetScorer, 5 if not quick else 2)
+    i_fast, i_base = int(cand[np.argmax(v_fast)]), int(cand[np.argmax(v_base)])
+    dv = float(np.max(np.abs(v_fast - v_base)))
     detail = (
-        f"per add-step over a pool of {p} x {n} (start of {n_poses} poses, {cand.size} candidates): "
-        f"Woodbury scores {t_fast * 1e3:.3f} ms, Python loop of np.linalg.svd {t_loop * 1e3:.1f} ms; "
-        f"ratio is per step (whole exchanges: previous entry); same candidate added: {i_fast == i_loop} "
-        f"(index {i_fast}); max |log det difference| {dv:.2e}"
+        f"one add-step after an exchange, pool of {p} x {n} ({n_poses} poses in the design, {cand.size} "
+        f"candidates): Fedorov's bookkeeping (rank-2 update of every B_c M^-1 B_c^T, then the scores) "
+        f"{t_fast * 1e3:.3f} ms, baseline batched np.linalg.slogdet of every M + B_c^T B_c {t_base * 1e3:.3f} ms; "
+        f"same candidate added: {i_fast == i_base} (index {i_fast}); max |log det difference| {dv:.2e}"
+        f"{_slower(t_fast, t_base)}"
     )
-    return _entry("pose design: one exchange add-step", "SVD per candidate in a Python loop",
-                  t_loop / t_fast, detail)
+    return _entry("pose design: one exchange add-step", "batched np.linalg.slogdet of every candidate's M",
+                  t_base / t_fast, detail)
 
 
 # --------------------------------------------------------------------------------------------
-# b. identification: pmcal per-leg Gauss-Newton vs scipy least_squares (2-point), stacked
+# b. identification: pmcal per-leg Gauss-Newton vs scipy least_squares with the analytic Jacobian
 # --------------------------------------------------------------------------------------------
 
 
@@ -136,7 +170,7 @@ def hand_ik_5r(poses: np.ndarray, phi: np.ndarray) -> np.ndarray:
 
 
 def bench_identification(quick: bool = False, seed: int = 0) -> dict:
-    """Divide-and-conquer Gauss-Newton (pmcal) vs scipy least_squares on the stacked 5R problem."""
+    """Divide-and-conquer Gauss-Newton (pmcal) vs scipy least_squares with the same analytic Jacobian, per leg."""
     from scipy.optimize import least_squares
 
     model = build_model("planar-5r")
@@ -146,7 +180,7 @@ def bench_identification(quick: bool = False, seed: int = 0) -> dict:
     truth = sim.real.array
     meas = [sim.measure(designs[leg], np.full(len(designs[leg]), k), seed + 100 + k)
             for k, leg in enumerate(model.legs)]
-    L, n = model.n_legs, model.n_params
+    L = model.n_legs
     x0 = model.nominal.array
 
     def pmcal_dc():
@@ -154,32 +188,38 @@ def bench_identification(quick: bool = False, seed: int = 0) -> dict:
 
     data = [(m.poses, m.joints[:, k]) for k, m in enumerate(meas)]
 
-    def residuals(x):
-        ph = x.reshape(L, n)
-        return np.concatenate([q - hand_ik_5r(r, ph[k]) for k, (r, q) in enumerate(data)])
-
-    def scipy_stacked():
-        return least_squares(residuals, x0.reshape(-1), jac="2-point", xtol=1e-12, ftol=1e-12, gtol=1e-12)
+    def scipy_per_leg(method: str):
+        out, nfev = [], 0
+        for k, (r, q) in enumerate(data):
+            sol = least_squares(lambda x: q - hand_ik_5r(r, x), x0[k],
+                                jac=lambda x: -hand_jacobian_5r(r, hand_ik_5r(r, x), x),
+                                method=method, xtol=1e-12, ftol=1e-12, gtol=1e-12)
+            out.append(sol.x)
+            nfev += sol.nfev
+        return np.vstack(out), nfev
 
     reps = 2 if quick else 5
     t_dc, est_dc = _best(pmcal_dc, reps)
-    t_sp, sol = _best(scipy_stacked, reps)
-    est_sp = sol.x.reshape(L, n)
+    timings = {m: _best(functools.partial(scipy_per_leg, m), reps) for m in ("lm", "trf")}
+    method = min(timings, key=lambda m: timings[m][0])  # the faster scipy method is the baseline
+    t_sp, (est_sp, nfev) = timings[method]
     err_dc = float(np.abs(est_dc - truth).max())
     err_sp = float(np.abs(est_sp - truth).max())
+    slower = _slower(t_dc, t_sp, " (it also computes the covariance, CRB and identifiability report)")
     detail = (
-        f"5R, {L} legs x {len(data[0][0])} designed poses, same simulated measurements: pmcal per-leg "
+        f"5R, {L} legs x {len(data[0][0])} designed poses, same simulated measurements, both per leg: pmcal "
         f"Gauss-Newton (analytic Jacobians, with covariance/CRB/identifiability reports) {t_dc * 1e3:.2f} ms, "
-        f"scipy least_squares ('2-point' Jacobian, trf, tol 1e-12, {L * n} parameters stacked, "
-        f"{sol.nfev} evaluations) {t_sp * 1e3:.2f} ms; max |parameter error| vs truth: pmcal {err_dc:.3e}, "
-        f"scipy {err_sp:.3e}; max |pmcal - scipy| {float(np.abs(est_dc - est_sp).max()):.2e}"
+        f"scipy least_squares with the hand-written analytic Jacobian (method '{method}', the faster of 'lm' "
+        f"{timings['lm'][0] * 1e3:.2f} ms and 'trf' {timings['trf'][0] * 1e3:.2f} ms; tol 1e-12, {nfev} evaluations) "
+        f"{t_sp * 1e3:.2f} ms{slower}; max |parameter error| vs truth: pmcal {err_dc:.3e}, scipy {err_sp:.3e}; "
+        f"max |pmcal - scipy| {float(np.abs(est_dc - est_sp).max()):.2e}"
     )
     return _entry("identification: divide and conquer, analytic Gauss-Newton",
-                  "scipy least_squares, 2-point FD Jacobian, stacked", t_sp / t_dc, detail)
+                  "scipy least_squares, same analytic Jacobian, per leg", t_sp / t_dc, detail)
 
 
 # --------------------------------------------------------------------------------------------
-# c. divide and conquer vs one stacked dense solve as the number of legs grows
+# c. divide and conquer as the number of legs grows: batched per-leg steps
 # --------------------------------------------------------------------------------------------
 
 
@@ -246,70 +286,56 @@ def cable_array_spec(n_legs: int, radius: float = 2.0) -> MechanismSpec:
 
 
 def bench_legs(n_legs: int, n_poses: int = 12, seed: int = 0) -> dict:
-    """L per-leg n x n solves against one dense (nL x nL) block-diagonal normal-equations solve."""
+    """The Gauss-Newton step of L per-leg problems: pmcal's batched QR vs batched normal equations.
+
+    pmcal's estimator takes a step of a batch of problems by Householder QR of the ``(L, N, n)``
+    stack of identification Jacobians (:func:`pmcal._estimators._lstsq`); the baseline forms the
+    normal equations ``C_k^T C_k dx = C_k^T e_k`` and solves the ``(L, n, n)`` stack with one
+    ``np.linalg.solve`` (fewer flops, the condition number squared). The detail adds the
+    traditional method's dense ``(nL x nL)`` block-diagonal solve for scale.
+    """
     t0 = time.perf_counter()
     spec = cable_array_spec(n_legs)
     model = KinematicModel(spec)  # not build_model: no cache entry per synthetic L
     rng = np.random.default_rng(seed)
     poses = model.workspace(0.0).sample(n_poses, rng)
     phis = model.nominal.array
-    C = [model.identification_jacobian(k, poses, phis[k]) for k in range(n_legs)]
+    C = np.stack([model.identification_jacobian(k, poses, phis[k]) for k in range(n_legs)])  # (L, N, n)
     t_jac = time.perf_counter() - t0
     n = model.n_params
     e = rng.normal(size=(n_legs, n_poses)) * 1e-4
-    A = np.stack([c.T @ c for c in C])  # (L, n, n) normal blocks, shared by both solvers
-    b = np.stack([c.T @ e[k] for k, c in enumerate(C)])
 
-    def per_leg():
-        return np.concatenate([np.linalg.solve(A[k], b[k]) for k in range(n_legs)])
+    def pmcal_step():
+        return _lstsq(C, e).reshape(-1)
+
+    def normal_equations():
+        Ct = np.swapaxes(C, 1, 2)
+        return np.linalg.solve(Ct @ C, Ct @ e[..., None])[..., 0].reshape(-1)
 
     def dense():
         N = n * n_legs
         M = np.zeros((N, N))
+        rhs = np.einsum("lnp,ln->lp", C, e).reshape(-1)
         for k in range(n_legs):
-            M[k * n:(k + 1) * n, k * n:(k + 1) * n] = A[k]
-        return np.linalg.solve(M, b.reshape(-1))
+            M[k * n:(k + 1) * n, k * n:(k + 1) * n] = C[k].T @ C[k]
+        return np.linalg.solve(M, rhs)
 
-    reps = 3 if n_legs <= 200 else 2
-    t_leg, x_leg = _best(per_leg, reps)
-    t_dense, x_dense = _best(dense, reps)
-    diff = float(np.abs(x_leg - x_dense).max() / max(np.abs(x_dense).max(), 1e-300))
+    reps = 5 if n_legs <= 200 else 3
+    t_pm, x_pm = _best(pmcal_step, reps)
+    t_ne, x_ne = _best(normal_equations, reps)
+    t_dense, x_dense = _best(dense, 1 if n_legs >= 1000 else reps)
+    scale = max(float(np.abs(x_ne).max()), 1e-300)
+    diff = max(float(np.abs(x_pm - x_ne).max()), float(np.abs(x_dense - x_ne).max())) / scale
+    slower = _slower(t_pm, t_ne, " (QR instead of the normal equations)")
     detail = (
-        f"cable array, L = {n_legs} legs x {n} parameters, {n_poses} poses: {n_legs} per-leg {n}x{n} solves "
-        f"{t_leg * 1e3:.3f} ms vs dense {n * n_legs}x{n * n_legs} block-diagonal assembly + np.linalg.solve "
-        f"{t_dense * 1e3:.3f} ms (same normal blocks C_k^T C_k from identification_jacobian; model + "
-        f"Jacobians {t_jac * 1e3:.1f} ms); relative solution difference {diff:.1e}"
+        f"cable array, L = {n_legs} legs x {n} parameters, {n_poses} poses: one Gauss-Newton step of the {n_legs} "
+        f"per-leg problems, pmcal batched QR least squares {t_pm * 1e3:.3f} ms vs batched normal equations "
+        f"np.linalg.solve on the ({n_legs}, {n}, {n}) stack {t_ne * 1e3:.3f} ms{slower}; for scale, the traditional "
+        f"dense {n * n_legs}x{n * n_legs} block-diagonal solve {t_dense * 1e3:.3f} ms; same identification "
+        f"Jacobians (model + Jacobians {t_jac * 1e3:.1f} ms); relative solution difference {diff:.1e}"
     )
-    return _entry(f"divide and conquer, L = {n_legs} legs", f"stacked dense {n * n_legs}x{n * n_legs} solve",
-                  t_dense / t_leg, detail)
-
-
-# --------------------------------------------------------------------------------------------
-# d. Monte Carlo trials per second
-# --------------------------------------------------------------------------------------------
-
-
-def bench_monte_carlo(quick: bool = False, seed: int = 0) -> dict:
-    """monte_carlo (design once, both strategies per trial) vs one protocol run per strategy."""
-    model = build_model("planar-5r")
-    model.workspace()  # the usable workspace is cached on the model for both sides
-    trials = 20 if quick else 200
-    t_mc, _ = _best(lambda: monte_carlo(model, trials=trials, evaluate=True, n_grid=400, seed=seed), 1)
-
-    def one_trial():
-        for s in COMPARED:
-            CalibrationProtocol(model, strategy=s, n_grid=400, seed=seed + 1).run(VirtualMechanism(model))
-
-    t_trial, _ = _best(one_trial, 2 if quick else 3)
-    per = t_mc / trials
-    detail = (
-        f"5R, both strategies, 18 poses per leg, evaluation on 400 grid points: monte_carlo {trials} trials "
-        f"in {t_mc:.2f} s = {trials / t_mc:.1f} trials/s (designs once, included); baseline one trial = "
-        f"CalibrationProtocol(...).run(VirtualMechanism(...)) per strategy, redesigning, "
-        f"{t_trial * 1e3:.1f} ms = {1.0 / t_trial:.2f} trials/s; ratio per trial"
-    )
-    return _entry("Monte Carlo trials per second", "CalibrationProtocol.run per trial (redesign)",
-                  t_trial / per, detail)
+    return _entry(f"divide and conquer, L = {n_legs} legs",
+                  f"np.linalg.solve on the ({n_legs}, {n}, {n}) normal-equation stack", t_ne / t_pm, detail)
 
 
 # --------------------------------------------------------------------------------------------
@@ -353,12 +379,16 @@ def bench_overhead(quick: bool = False, seed: int = 0) -> dict:
     diff = float(np.abs(C_pm - C_hand).max())
     scale = float(np.abs(C_pm).max())
     equal = bool(diff <= 1e-12 * max(1.0, scale))
-    t_build, _ = _best(lambda: KinematicModel(model.spec), 1 if quick else 3)
+    slower = _slower(t_pm, t_hand)
+    t_build, _ = _best(lambda: KinematicModel(model.spec), 1 if quick else 3)  # kernels from the cache
+    with _cache_off():
+        t_cold, _ = _best(lambda: KinematicModel(model.spec), 1)
     detail = (
         f"{n_poses} 5R poses, leg 1, joint readings given: identification_jacobian {t_pm * 1e3:.2f} ms "
         f"(lambdified sympy derivatives) vs hand-written numpy C = -f_phi/f_q of Eq. 11 {t_hand * 1e3:.2f} ms; "
-        f"equal to 1e-12: {equal} (max |diff| {diff:.1e}, max |C| {scale:.3g}); ratio < 1 means pmcal "
-        f"is slower; building the 5R model from its sympy spec (KinematicModel, fresh) {t_build * 1e3:.1f} ms"
+        f"equal to 1e-12: {equal} (max |diff| {diff:.1e}, max |C| {scale:.3g}){slower}; building the 5R model "
+        f"from its sympy spec (KinematicModel) {t_build * 1e3:.1f} ms with the "
+        f"kernel cache, {t_cold * 1e3:.1f} ms without (lambdify)"
     )
     return _entry("framework overhead: identification_jacobian", "hand-written numpy kernel",
                   t_hand / t_pm, detail)
@@ -384,6 +414,7 @@ def run_benchmarks(quick: bool = False, progress: bool = False) -> list[dict]:
         ("identification", lambda: bench_identification(quick=quick)),
         *[(f"legs {L}", (lambda L=L: bench_legs(L))) for L in legs],
         ("monte carlo", lambda: bench_monte_carlo(quick=quick)),
+        ("executors", lambda: bench_executors(quick=quick)),
         ("overhead", lambda: bench_overhead(quick=quick)),
         ("start-up", lambda: bench_startup(quick=quick)),
     ]

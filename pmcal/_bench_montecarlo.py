@@ -153,6 +153,7 @@ def compare_statistics(mc, hand: dict) -> float:
 
 def bench_monte_carlo(quick: bool = False, seed: int = 0) -> dict:
     """``monte_carlo`` on the 5R (both strategies, workspace RMS on 400 points) vs :func:`numpy_study`."""
+    from ._bench_design import _slower
     from ._montecarlo import monte_carlo
     from ._pipeline import COMPARED, CalibrationProtocol
     from ._registry import build_model
@@ -178,13 +179,13 @@ def bench_monte_carlo(quick: bool = False, seed: int = 0) -> dict:
         t_pm = min(t_pm, time.perf_counter() - t0)
         t0 = time.perf_counter()
         hand = numpy_study(plans, streams, model.nominal.array, real.array, grid, trials, seed,
-                           float(noise.pose), float(noise.joint))
+                           float(np.max(noise.pose)), float(noise.joint))
         t_np = min(t_np, time.perf_counter() - t0)
     assert mc is not None and hand is not None
     diff = compare_statistics(mc, hand)
     per_pm = (t_pm - t_plan) / trials
     per_np = t_np / trials
-    slower = "" if per_pm <= per_np else f"; pmcal is {per_pm / per_np:.2f}x slower per trial"
+    slower = _slower(per_pm, per_np, " per trial")
     detail = (
         f"5R, both strategies, {trials} trials, 18 poses per leg, workspace RMS on {len(grid)} grid points: "
         f"pmcal monte_carlo {t_pm:.2f} s including its designs ({t_plan:.2f} s, timed apart), "

@@ -1,37 +1,48 @@
-"""Start-up benchmarks: the CPU time of fresh processes, as ratios to the import floor.
+"""Start-up benchmarks: the CPU time of fresh processes, as ratios to the import floor; and the executors' break-even.
 
 The floor is what any pmcal process pays before pmcal does anything: a fresh interpreter
 importing numpy, sympy and pluggy (pmcal's plugin records are sympy expressions, its plugin
 manager is pluggy). Each entry runs a fresh interpreter a few times and keeps the lowest CPU
 time (user + system, from ``resource.getrusage(RUSAGE_CHILDREN)``), so the machine's other load
 matters little. ``ratio = floor / cost``: above 1 the command is cheaper than the floor, below 1
-it costs ``1 / ratio`` floors.
+it costs ``1 / ratio`` floors. The children use a throw-away cache folder: "cold" entries run
+with ``PMCAL_NO_CACHE=1`` (kernels lambdified, workspace searched), "cached" ones after one warm-up
+run has filled the folder.
+
+:func:`bench_executors` times ``monte_carlo`` on the serial, process-pool and Dask executors at
+two trial counts, fits ``time = start-up + trials * cost per trial`` to each and reports the
+trial count above which each parallel executor beats the serial one.
 """
 
 from __future__ import annotations
 
+import os
 import resource
+import shutil
 import subprocess
 import sys
+import tempfile
+import time
+from typing import Any
 
-__all__ = ["bench_startup", "child_cpu"]
+__all__ = ["bench_startup", "bench_executors", "child_cpu"]
 
 _FLOOR = "import numpy, sympy, pluggy"
 
 
-def child_cpu(argv: list[str], repeats: int = 3) -> float:
+def child_cpu(argv: list[str], repeats: int = 3, env: dict[str, str] | None = None) -> float:
     """The lowest CPU time (s, user + system) of ``repeats`` runs of a command in a fresh process."""
     best = float("inf")
     for _ in range(max(1, repeats)):
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
-        subprocess.run(argv, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        subprocess.run(argv, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
         best = min(best, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime))
     return best
 
 
 def bench_startup(quick: bool = False) -> list[dict]:
-    """``import pmcal``, its whole public API, ``pmcal list`` and ``pmcal info planar-5r`` against the floor.
+    """``import pmcal``, its public API, model builds, ``pmcal list`` and ``pmcal info`` against the floor.
 
     Returns
     -------
@@ -40,19 +51,102 @@ def bench_startup(quick: bool = False) -> list[dict]:
     """
     py = sys.executable
     repeats = 2 if quick else 5
-    floor = child_cpu([py, "-c", _FLOOR], repeats)
+    folder = tempfile.mkdtemp(prefix="pmcal-bench-cache-")
+    cached = {**os.environ, "PMCAL_CACHE_DIR": folder}
+    cached.pop("PMCAL_NO_CACHE", None)
+    cold = {**cached, "PMCAL_NO_CACHE": "1"}
+    build = "import pmcal\npmcal.build_model('planar-5r')"
+    info = [py, "-m", "pmcal", "info", "planar-5r"]
     commands = [
-        ("start-up: import pmcal", [py, "-c", "import pmcal"]),
+        ("start-up: import pmcal", [py, "-c", "import pmcal"], cached),
         ("start-up: import pmcal and resolve its whole public API",
-         [py, "-c", "import pmcal\nfor n in pmcal.__all__: getattr(pmcal, n)"]),
-        ("start-up: pmcal list", [py, "-m", "pmcal", "list"]),
-        ("start-up: pmcal info planar-5r", [py, "-m", "pmcal", "info", "planar-5r"]),
+         [py, "-c", "import pmcal\nfor n in pmcal.__all__: getattr(pmcal, n)"], cached),
+        ("start-up: build the 5R model, cold (lambdify)", [py, "-c", build], cold),
+        ("start-up: build the 5R model, cached kernels", [py, "-c", build], cached),
+        ("start-up: pmcal list", [py, "-m", "pmcal", "list"], cached),
+        ("start-up: pmcal info planar-5r, cold (lambdify, workspace search)", info, cold),
+        ("start-up: pmcal info planar-5r", info, cached),
     ]
     out = []
-    for name, argv in commands:
-        cost = child_cpu(argv, repeats)
-        detail = (f"CPU time of a fresh process, best of {repeats}: {cost * 1e3:.0f} ms against {floor * 1e3:.0f} ms "
-                  f"for `python -c \"{_FLOOR}\"` (the floor); cost / floor = {cost / floor:.2f}")
-        out.append({"name": name, "baseline": "a fresh `import numpy, sympy, pluggy`", "ratio": floor / cost,
-                    "detail": detail})
+    try:
+        subprocess.run(info, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=cached)  # warm
+        floor = child_cpu([py, "-c", _FLOOR], repeats, cached)
+        for name, argv, env in commands:
+            cost = child_cpu(argv, repeats, env)
+            how = "without the cache (PMCAL_NO_CACHE=1)" if env is cold else "with a warm cache folder"
+            detail = (f"CPU time of a fresh process {how}, best of {repeats}: {cost * 1e3:.0f} ms against "
+                      f"{floor * 1e3:.0f} ms for `python -c \"{_FLOOR}\"` (the floor); cost / floor = {cost / floor:.2f}")
+            out.append({"name": name, "baseline": "a fresh `import numpy, sympy, pluggy`", "ratio": floor / cost,
+                        "detail": detail})
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
     return out
+
+
+def _timed_mc(model, trials: int, kind: str, workers: int) -> tuple[float, object]:
+    """Wall time of ``monte_carlo`` on a freshly opened executor (its start-up included)."""
+    from ._executors import make_executor
+    from ._montecarlo import monte_carlo
+
+    t0 = time.perf_counter()
+    with make_executor(kind, workers=workers) as ex:
+        res = monte_carlo(model, trials=trials, seed=0, executor=ex, n_grid=400)
+    return time.perf_counter() - t0, res
+
+
+def bench_executors(quick: bool = False) -> dict:
+    """Serial vs process pool vs Dask for the 5R ``monte_carlo``: start-up, cost per trial, break-even.
+
+    Each executor is opened afresh and timed at two trial counts (chunks of 100 trials, several per
+    worker); a line
+    ``t = a + b * trials`` through the two points gives its start-up ``a`` (for the parallel
+    ones: the workers' start, imports and model rebuild from the cache) and cost per trial
+    ``b``. The break-even count is ``(a_parallel - a_serial) / (b_serial - b_parallel)``. The
+    numbers must be the same on every executor (the detail says whether they are). ``--quick``
+    times the process pool only.
+    """
+    import numpy as np
+
+    from ._registry import build_model
+
+    model = build_model("planar-5r")
+    model.workspace()
+    workers = 2
+    small, large = (200, 600) if quick else (400, 1600)
+    kinds = ["serial", "process"] + ([] if quick else ["dask"])
+    fits: dict[str, tuple[float, float]] = {}
+    results: dict[str, Any] = {}
+    for kind in kinds:
+        try:
+            t_small, _ = _timed_mc(model, small, kind, workers)
+            t_large, res = _timed_mc(model, large, kind, workers)
+        except Exception as exc:  # e.g. no dask installed: reported, not fatal
+            fits[kind] = (float("nan"), float("nan"))
+            results[kind] = f"{type(exc).__name__}: {exc}"
+            continue
+        b = (t_large - t_small) / (large - small)
+        fits[kind] = (t_small - b * small, b)
+        results[kind] = res
+    ref = results["serial"]
+    same = all(not isinstance(r, str) and all(
+        np.array_equal(r.statistics[s].errors, ref.statistics[s].errors) for s in ref.statistics)
+        for r in results.values())
+    a_s, b_s = fits["serial"]
+    parts = [f"5R monte_carlo, both strategies, workspace RMS, chunks of 100, {workers} workers, timed at {small} "
+             f"and {large} trials: serial start-up {a_s:.2f} s (the designs), {b_s * 1e3:.3f} ms per trial"]
+    ratio = float("nan")
+    for kind in kinds[1:]:
+        a, b = fits[kind]
+        if isinstance(results[kind], str):
+            parts.append(f"{kind}: not measured ({results[kind]})")
+            continue
+        even = (a - a_s) / (b_s - b) if b < b_s else float("inf")
+        parts.append(f"{kind}: start-up {a:.2f} s, {b * 1e3:.3f} ms per trial, faster than serial above about "
+                     f"{even:.0f} trials" if np.isfinite(even) else f"{kind}: start-up {a:.2f} s, {b * 1e3:.3f} ms "
+                     "per trial, never faster than serial on this machine")
+        if kind == "process":
+            ratio = (a_s + b_s * large) / (a + b * large)
+    parts.append(f"same numbers on every executor: {same}; ratio: serial time / process-pool time at {large} trials")
+    return {"name": "executors: serial, process pool, Dask for monte_carlo",
+            "baseline": "the serial executor (same trials, same numbers)", "ratio": float(ratio),
+            "detail": "; ".join(parts)}

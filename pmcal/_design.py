@@ -35,11 +35,8 @@ from ._criteria import (
     CRITERIA,
     DesignCriterion,
     DesignScorer,
-    DOptimal,
     SpectralCriterion,
     _in_chunks,
-    _logdet_change,
-    _quad_forms,
     get_criterion,
     register_criterion,
 )
@@ -313,34 +310,6 @@ class _LoopScorer(_NaiveScorer):
     def add_values(self, cand: np.ndarray) -> np.ndarray:  # noqa: D102
         designs = self._with_each(cand)
         return np.array([self._score(row[None])[0] for row in designs])
-
-
-class _FastScorer:
-    """One add-step of the D-optimal exchange scored from ``M^-1`` (``O(P n^2 b)``).
-
-    The interface (``(blocks, name, W)``, ``add_values(cand, members)``) of the scorer that
-    :func:`pmcal.bench.bench_design_step` times against a Python loop of SVDs: every
-    candidate's ``log det M`` after its addition, from ``B_c M^-1 B_c^T`` computed afresh. The
-    exchange itself scores ``O1``/``D`` with :class:`pmcal._criteria.FedorovScorer`, which reads
-    stored ``B_c M^-1 B_c^T`` and updates them after each add or drop instead.
-    """
-
-    def __init__(self, blocks: np.ndarray, name: str, w: np.ndarray | None):
-        self.criterion = get_criterion(name)
-        if not isinstance(self.criterion, DOptimal):
-            raise DataError(f"_FastScorer scores log det M only (criterion 'O1' or 'D'); got {name!r}")
-        self.blocks, self.n = blocks, blocks.shape[2]
-
-    def reset(self, idx: np.ndarray, ridge: float) -> None:
-        """Start from the design ``idx`` with ``ridge * I`` added to ``M``."""
-        a = self.blocks[idx].reshape(-1, self.n)
-        m = a.T @ a + ridge * np.eye(self.n)
-        self.minv = np.linalg.inv(m)
-        self.value = float(self.criterion.values(m[None])[0])
-
-    def add_values(self, cand: np.ndarray, members: np.ndarray) -> np.ndarray:
-        """``log det M`` after adding each candidate (``members``: the design, unused)."""
-        return self.value + _logdet_change(_quad_forms(self.blocks[cand], self.minv), +1)
 
 
 # --------------------------------------------------------------------------------------------

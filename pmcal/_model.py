@@ -334,9 +334,28 @@ class KinematicModel:
             For the first leg that cannot reach some pose.
         """
         poses = _as_poses(poses, self.n_pose)
-        return np.column_stack(
+        both = self._inverse_legs(poses, params, branch)
+        if both is not None and both[1].all():
+            return both[0]
+        return np.column_stack(  # one leg at a time: the first leg that cannot reach a pose is named
             [self.inverse_leg(k, poses, self._leg_phi(params, k), branch=branch) for k in range(self.n_legs)]
         )
+
+    def _inverse_legs(self, poses: np.ndarray, params, branch: str | None) -> tuple[np.ndarray, np.ndarray] | None:
+        """Closed-form IK of every leg in one kernel call, ``q (N, L)`` and ``ok (N, L)``; None without a closed form.
+
+        The legs' parameter vectors broadcast against the poses: the numbers of one call per leg.
+        """
+        fn = self.compiled.ik.get(branch or self.spec.working_mode)
+        phis = [np.asarray(self._leg_phi(params, k), dtype=float) for k in range(self.n_legs)]
+        if fn is None or poses.ndim != 2 or not all(p.shape == (self.n_params,) for p in phis):
+            return None
+        P = np.stack(phis)
+        with np.errstate(all="ignore"):
+            q = np.broadcast_to(fn(*[poses[:, i, None] for i in range(self.n_pose)], *P.T),
+                                (poses.shape[0], self.n_legs)).astype(float)
+        ok = np.isfinite(q)
+        return np.where(ok, q, 0.0), ok
 
     def reachable(self, poses, params: ParameterSet) -> np.ndarray:
         """Boolean mask ``(N,)``: poses every leg can reach in the working mode."""
@@ -384,10 +403,80 @@ class KinematicModel:
                 raise DataError(f"{self.name}: forward kinematics needs a seed pose (the plugin gives no home)")
             seed = self.spec.home
         r = np.array(np.broadcast_to(np.asarray(seed, float), (q.shape[0], self.n_pose)))
+        if q.shape[0] == 1:  # one pose: Newton in Python floats (no array overhead), same iteration
+            one = self._newton_r_one(r[0], q[0], phis)
+            if one is not None:
+                return one[None, :]
         return self._newton_r(r, q, phis)
 
+    def _newton_r_one(self, r0: np.ndarray, q: np.ndarray, phis) -> np.ndarray | None:
+        """:meth:`_newton_r` for one pose, the constraints evaluated on Python floats.
+
+        The same kernel source run on floats (:func:`pmcal._symbolic.scalar_kernel`), the same
+        steps, stopping rule and acceptance test; the result agrees with the batch path to
+        rounding (1e-15). None when there is no scalar kernel, a value leaves the functions'
+        domain, or Newton does not converge: the batch path then decides (and names the failure).
+        """
+        if "_scalar_derivatives" not in self.__dict__:
+            from ._symbolic import scalar_kernel
+
+            self._scalar_derivatives = scalar_kernel(self.compiled.derivatives)
+        fn = self._scalar_derivatives
+        P = [np.asarray(p, dtype=float) for p in phis]
+        if fn is None or not all(p.shape == (self.n_params,) for p in P):
+            return None
+        L, m, k = self.n_legs, self.n_pose, self.n_params
+        rows = [(float(q[i]), *P[i].tolist()) for i in range(L)]
+        square = L == m
+        r = r0.astype(float).copy()
+        F = np.empty(L)
+        Fr = np.empty((L, m))
+
+        def stacked(x: list[float]) -> None:
+            for i, row in enumerate(rows):
+                out = fn(*x, *row)
+                F[i] = out[0]
+                Fr[i] = out[2 + k :]
+
+        converged = False
+        try:
+            for _ in range(self.newton_max_iter):
+                stacked(r.tolist())
+                if square:
+                    step = np.linalg.solve(Fr, F)
+                else:
+                    step = np.linalg.solve(Fr.T @ Fr, Fr.T @ F)
+                r -= step
+                if not np.isfinite(step).all():
+                    return None
+                if np.linalg.norm(step) <= 1e-14 * (1.0 + np.linalg.norm(r)):
+                    converged = True
+                    break
+            if not converged or not np.isfinite(r).all():
+                return None
+            if square:
+                stacked(r.tolist())
+                if not np.abs(F).max() < 1e-9:
+                    return None
+        except (ValueError, ZeroDivisionError, OverflowError, np.linalg.LinAlgError):
+            return None
+        return r
+
     def _stacked(self, poses, q, phis) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``f (N, L)``, ``df/dq (N, L)`` and ``df/dr (N, L, m)`` of every leg, in one kernel call.
+
+        The legs' parameter vectors broadcast against the poses (``(L,)`` columns against
+        ``(N, 1)`` ones): the same elementwise operations as one call per leg, so the same numbers,
+        with a sixth of the calls for a Gough platform (single-pose FK is call-bound).
+        """
         n = poses.shape[0]
+        P = [np.asarray(p, dtype=float) for p in phis]
+        if all(p.shape == (self.n_params,) for p in P):
+            Pm = np.stack(P)
+            r = [poses[:, i, None] for i in range(self.n_pose)]
+            with np.errstate(all="ignore"):
+                out = stack_columns(self.compiled.derivatives(*r, np.asarray(q, float), *Pm.T), (n, self.n_legs))
+            return out[..., 0], out[..., 1], out[..., 2 + self.n_params :]
         F = np.empty((n, self.n_legs))
         Fq = np.empty((n, self.n_legs))
         Fr = np.empty((n, self.n_legs, self.n_pose))
@@ -518,6 +607,9 @@ class KinematicModel:
         return out
 
     def _inverse_all(self, poses, params) -> tuple[np.ndarray, np.ndarray]:
+        both = self._inverse_legs(poses, params, None)
+        if both is not None:
+            return both[0], np.asarray(both[1].all(axis=1))
         n = poses.shape[0]
         q = np.zeros((n, self.n_legs))
         ok = np.ones(n, bool)

@@ -171,7 +171,7 @@ def _trial_measurements(model: KinematicModel, proto: CalibrationProtocol, plan:
 
 @small_problems
 def _chunk(model: KinematicModel, protocols: dict[str, CalibrationProtocol], plans: dict[str, Plan], chunk: range,
-           cfg: dict, grid) -> list[dict]:
+           cfg: dict, grid) -> dict[str, tuple]:
     """Several trials of every strategy in one task, identified together.
 
     Each strategy's identification problems are solved for all the chunk's trials at once by
@@ -183,7 +183,7 @@ def _chunk(model: KinematicModel, protocols: dict[str, CalibrationProtocol], pla
     truths = [disturbed_parameters(model, cfg["real_sigma"], _stream(cfg["seed"], 5, t)) if cfg["real_sigma"]
               else cfg["real"] for t in trials]
     T = len(trials)
-    rows: list[dict] = [{} for _ in trials]
+    out: dict[str, tuple] = {}
     for name, proto in protocols.items():
         poses, joints, layout = _trial_measurements(model, proto, plans[name], trials, truths, cfg)
         est, std, crb = np.empty((T, L, n)), np.empty((T, L, n)), np.empty((T, L, n))
@@ -197,9 +197,9 @@ def _chunk(model: KinematicModel, protocols: dict[str, CalibrationProtocol], pla
         rms = rot = np.full(T, np.nan)
         if grid is not None:
             rms, rot = batch_positioning_rms(model, grid, est, truths)
-        for i in range(T):
-            rows[i][name] = (est[i] - truths[i].array, std[i], crb[i], bool(ok[i]), float(rms[i]), float(rot[i]))
-    return rows
+        real = np.stack([tr.array for tr in truths]) if cfg["real_sigma"] else truths[0].array
+        out[name] = (est - real, std, crb[0], ok, rms, rot)
+    return out
 
 
 def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
@@ -263,19 +263,17 @@ def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
     chunks = [range(a, min(a + size, trials)) for a in range(0, trials, size)]
     bar = Progress(trials, "monte carlo", enabled=progress)
     futures = [executor.submit(_chunk, model, protocols, plans, c, cfg, grid) for c in chunks]
-    rows: list[dict] = []
+    parts: list[dict] = []
     for c, fut in zip(chunks, futures):  # gathered in trial order whatever finishes first
-        rows.extend(fut.result())
+        parts.append(fut.result())
         bar.update(len(c))
     bar.close()
     out = {}
     for s in protocols:
-        err = np.stack([r[s][0] for r in rows])
-        std = np.stack([r[s][1] for r in rows])
-        conv = np.array([r[s][3] for r in rows])
-        rms = np.array([r[s][4] for r in rows]) if evaluate else np.empty(0)
-        rot = np.array([r[s][5] for r in rows]) if evaluate and orientation_columns(model).size else np.empty(0)
-        out[s] = StrategyStatistics(s, err, std, rows[0][s][2], rms, conv, len(plans[s].poses), rot)
+        err, std, conv, rms, rot = (np.concatenate([p[s][i] for p in parts]) for i in (0, 1, 3, 4, 5))
+        rms = rms if evaluate else np.empty(0)
+        rot = rot if evaluate and orientation_columns(model).size else np.empty(0)
+        out[s] = StrategyStatistics(s, err, std, parts[0][s][2], rms, conv, len(plans[s].poses), rot)
     settings = {"poses_per_leg": poses_per_leg, "weighted": weighted, "pooled": pooled, "criterion": criterion,
                 "method": proto.method, "noise": {"pose": noise.pose, "joint": noise.joint}, "real_sigma": real_sigma,
                 "grid_points": 0 if grid is None else int(len(grid)), "batched": proto.estimator.batched,

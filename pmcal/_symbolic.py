@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ast
 import linecache
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -211,6 +212,29 @@ def check_generated(source: str, namespace: dict) -> bool:
         else:
             return False
     return True
+
+
+#: numpy functions of lambdify's output and their Python-float equivalents (:func:`scalar_kernel`).
+_SCALAR = {"cos": math.cos, "sin": math.sin, "tan": math.tan, "sqrt": math.sqrt, "exp": math.exp, "log": math.log,
+           "arccos": math.acos, "arcsin": math.asin, "arctan": math.atan, "arctan2": math.atan2, "cosh": math.cosh,
+           "sinh": math.sinh, "tanh": math.tanh, "hypot": math.hypot}
+
+
+def scalar_kernel(fn: Callable) -> Callable | None:
+    """The same generated function compiled to run on Python floats (``math`` for numpy's ufuncs).
+
+    For one pose a numpy kernel costs its call overhead per operation; the float version
+    computes the same expressions (to rounding: ``math`` and numpy agree to an ulp) many times
+    faster. A value outside a function's domain raises (``ValueError``) instead of giving NaN.
+    None when the source uses a function without a float equivalent.
+    """
+    src = _source(fn)
+    if src is None or not check_generated(src, _namespace()):
+        return None
+    names = set(fn.__code__.co_names)
+    if not names <= set(_SCALAR):
+        return None
+    return _compile_source("scalar", src, {"__builtins__": {}, **_SCALAR})
 
 
 def _source(fn: Callable) -> str | None:

@@ -33,6 +33,39 @@ def test_quick_checks_reported(quick_results):
     assert "designs equal: True" in by["pose design: exchange with rank-one updates (whole design)"]
     assert "same candidate added: True" in by["pose design: one exchange add-step"]
     assert "equal to 1e-12: True" in by["framework overhead: identification_jacobian"]
+    assert "statistics equal to 1e-9: True" in by["Monte Carlo: cost per trial"]
+    assert "same numbers on every executor: True" in by["executors: serial, process pool, Dask for monte_carlo"]
+
+
+def test_fair_baselines_named(quick_results):
+    """Every entry says what its baseline is; none is a finite-difference, dense or redesigning strawman."""
+    by = {r["name"]: r for r in quick_results}
+    assert "same analytic Jacobian" in by["identification: divide and conquer, analytic Gauss-Newton"]["baseline"]
+    assert "normal-equation stack" in by["divide and conquer, L = 6 legs"]["baseline"]
+    assert "fixed designs" in by["Monte Carlo: cost per trial"]["baseline"]
+    assert "slogdet" in by["pose design: one exchange add-step"]["baseline"]
+    for r in quick_results:  # where pmcal is slower, the detail says so
+        if r["ratio"] < 1.0 and not r["name"].startswith(("start-up", "executors")):
+            assert "slower" in r["detail"], r["name"]
+    startup = [r for r in quick_results if r["name"].startswith("start-up")]
+    assert {"start-up: pmcal list", "start-up: pmcal info planar-5r", "start-up: build the 5R model, cold (lambdify)",
+            "start-up: build the 5R model, cached kernels"} <= {r["name"] for r in startup}
+
+
+def test_numpy_study_matches_pmcal(model5r):
+    """The hand-written batched numpy study of the benchmark gives pmcal's Monte Carlo statistics."""
+    from pmcal._bench_montecarlo import compare_statistics, numpy_study
+    from pmcal._montecarlo import monte_carlo
+    from pmcal._pipeline import COMPARED, CalibrationProtocol
+
+    protos = {s: CalibrationProtocol(model5r, strategy=s, seed=1) for s in COMPARED}
+    plans = {s: p.plan() for s, p in protos.items()}
+    grid = model5r.workspace().grid(100)
+    noise = model5r.spec.noise
+    hand = numpy_study(plans, {s: p.strategy.stream for s, p in protos.items()}, model5r.nominal.array,
+                       model5r.default_real.array, grid, 12, 1, noise.pose, noise.joint)
+    mc = monte_carlo(model5r, trials=12, seed=1, n_grid=100)
+    assert compare_statistics(mc, hand) < 1e-9
 
 
 def test_hand_kernels_equal_pmcal():
@@ -71,10 +104,12 @@ def test_cli_bench_json(capsys, monkeypatch):
     assert {"python", "numpy", "cpu_count"} <= set(doc["machine"])
 
 
-def test_cli_bench_json_real(capsys):
+def test_cli_bench_json_real(capsys, monkeypatch, quick_results):
     from pmcal import cli
 
+    monkeypatch.setattr(bench, "run_benchmarks", lambda quick=False, progress=False: quick_results)
     assert cli.main(["bench", "--quick", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
-    assert len(doc["results"]) >= 6
+    assert doc["results"] == json.loads(json.dumps(quick_results))  # the real entries survive JSON
+    assert len(doc["results"]) >= 12
     assert all(math.isfinite(r["ratio"]) for r in doc["results"])
