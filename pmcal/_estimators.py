@@ -128,20 +128,31 @@ class Estimator(ABC):
 
 
 def _lstsq(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Least-squares solutions of a stack ``A (T, R, p)``, ``b (T, R)`` by Householder QR."""
-    Q, R = np.linalg.qr(A)
-    rhs = np.einsum("trp,tr->tp", Q, b)
+    """Least-squares solutions of a stack ``A (T, R, p)``, ``b (T, R)`` by Householder QR.
+
+    One QR factorisation of the augmented ``[A | b]`` (triangular factor only: the reflectors
+    are applied to ``b`` as they are to ``A``, no ``Q`` is formed), then back substitution on
+    ``R x = Q^T b``, vectorized over the stack. A zero pivot (a rank-deficient ``A``) gives a
+    non-finite solution for that problem alone.
+    """
+    T, R, p = A.shape
+    if R < p + 1:  # too few rows to carry b along: the explicit Q
+        Q, Rf = np.linalg.qr(A)
+        c = np.einsum("trp,tr->tp", Q, b)
+    else:
+        aug = np.asarray(np.linalg.qr(np.concatenate([A, b[..., None]], axis=2), mode="r"))
+        Rf, c = aug[:, :p, :p], aug[:, :p, p]
+    return _back_substitution(Rf, c)
+
+
+def _back_substitution(U: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Solve upper-triangular stacks ``U (T, p, p) x = c (T, p)``, one row at a time over the whole stack."""
+    p = U.shape[-1]
+    x = np.empty(c.shape)
     with np.errstate(all="ignore"):
-        try:
-            return np.linalg.solve(R, rhs[..., None])[..., 0]
-        except np.linalg.LinAlgError:  # a singular R in some trial: NaN there, the others solved
-            out = np.full(rhs.shape, np.nan)
-            for t in range(R.shape[0]):
-                try:
-                    out[t] = np.linalg.solve(R[t], rhs[t])
-                except np.linalg.LinAlgError:
-                    pass
-            return out
+        for i in range(p - 1, -1, -1):
+            x[:, i] = (c[:, i] - np.einsum("tj,tj->t", U[:, i, i + 1 :], x[:, i + 1 :])) / U[:, i, i]
+    return x
 
 
 class GaussNewton(Estimator):

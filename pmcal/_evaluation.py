@@ -89,7 +89,8 @@ def batch_positioning_rms(model: KinematicModel, targets, estimates: np.ndarray,
         ok &= reached.all(axis=1)
     q[~ok] = model.inverse(targets, model.nominal)  # placeholder commands, NaN results below
     if all(tr is truths[0] for tr in truths):
-        reached_poses = model.forward(q.reshape(T * G, -1), truths[0], seed=np.tile(targets, (T, 1))).reshape(T, G, -1)
+        seed = None if model.spec.forward is not None else np.tile(targets, (T, 1))  # Newton starts at the targets
+        reached_poses = model.forward(q.reshape(T * G, -1), truths[0], seed=seed).reshape(T, G, -1)
     else:
         reached_poses = np.stack([model.forward(q[t], truths[t], seed=targets) for t in range(T)])
     d = reached_poses - grid

@@ -350,8 +350,9 @@ class JointSpaceProblem:
         if weighted:
             e, A = self.whiten(np.where(valid[:, None, None, None], S, np.eye(S.shape[-1])), e, A)
         T = self.n_trials
-        b = np.where(valid[:, None], e.reshape(T, -1), 0.0)
-        A = np.where(valid[:, None, None], A.reshape(T, -1, self.n_unknowns), 0.0)
+        b, A = e.reshape(T, -1), A.reshape(T, -1, self.n_unknowns)
+        if not valid.all():  # zeros where the residuals cannot be evaluated
+            b, A = np.where(valid[:, None], b, 0.0), np.where(valid[:, None, None], A, 0.0)
         return b, A, valid
 
     def unreachable(self, z: np.ndarray, t: int = 0) -> tuple[str, np.ndarray]:
@@ -435,8 +436,8 @@ class _Solution:
     valid: np.ndarray  # (T,)
 
 
-def _solve(problem: JointSpaceProblem, estimator: Estimator) -> _Solution:
-    """Run the estimator, then the covariance algebra at its solution."""
+def _solve(problem: JointSpaceProblem, estimator: Estimator, residuals: bool = True) -> _Solution:
+    """Run the estimator, then the covariance algebra at its solution (and the whitened residuals if asked)."""
     fit = estimator.fit(problem, problem.start())
     e, C, S, reached = problem.evaluate(fit.z)
     valid = reached.all(axis=(1, 2))
@@ -444,15 +445,16 @@ def _solve(problem: JointSpaceProblem, estimator: Estimator) -> _Solution:
     n = problem.model.n_params
     size = L * n
     free_all = np.flatnonzero(np.tile(problem.model.free, L))
-    S_safe = np.where(valid[:, None, None, None], S, np.eye(L))
+    every = bool(valid.all())
+    S_safe = S if every else np.where(valid[:, None, None, None], S, np.eye(L))
     if problem.noiseless:  # a stated noise of zero: exact to first order, no covariance to speak of
         cov = crb = np.zeros((T, size, size))
         white = np.zeros_like(e)
     else:
-        A = problem.stacked(np.where(valid[:, None, None, None], C, 0.0))
+        A = problem.stacked(C if every else np.where(valid[:, None, None, None], C, 0.0))
         cov, crb = _covariance.estimator_covariance(A, S_safe, estimator.weighted)
         cov, crb = _covariance.embed(cov, free_all, size), _covariance.embed(crb, free_all, size)
-        white = problem.whiten(S_safe, e)[0]
+        white = problem.whiten(S_safe, e)[0] if residuals else np.empty((T, 0, L))
     return _Solution(problem, fit, problem.full(fit.z), e, C, S, cov, crb, white, valid)
 
 
@@ -685,11 +687,11 @@ def identify_batch(
     problem = _problem(model, legs, poses, joints, initial, noise)
     _check_start(problem, estimator, cond_limit)
     if estimator.batched:
-        sol = _solve(problem, estimator)
+        sol = _solve(problem, estimator, residuals=False)
         x, cov, crb, fit = sol.x.reshape(problem.n_trials, -1), sol.cov, sol.crb, sol.fit
         iterations, success, status = fit.iterations, fit.success & sol.valid, np.array(fit.status)
     else:  # an estimator that treats one data set at a time: trial by trial, the same estimator
-        parts = [_solve(problem.take(t), estimator) for t in range(problem.n_trials)]
+        parts = [_solve(problem.take(t), estimator, residuals=False) for t in range(problem.n_trials)]
         x = np.vstack([s.x.reshape(1, -1) for s in parts])
         cov, crb = np.concatenate([s.cov for s in parts]), np.concatenate([s.crb for s in parts])
         iterations = np.concatenate([s.fit.iterations for s in parts])

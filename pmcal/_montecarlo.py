@@ -157,8 +157,8 @@ def _trial_measurements(model: KinematicModel, proto: CalibrationProtocol, plan:
         if cfg["real_sigma"]:
             draws = [VirtualMechanism(model, tr, noise).measure_arrays(poses, [sd]) for tr, sd in zip(truths, seeds)]
             r, q = np.concatenate([d[0] for d in draws]), np.concatenate([d[1] for d in draws])
-        else:
-            r, q = VirtualMechanism(model, truths[0], noise).measure_arrays(poses, seeds)
+        else:  # the noise-free readings and reached poses of the study, memoised (_truths)
+            r, q = VirtualMechanism(model, truths[0], noise).measure_arrays(poses, seeds, cfg["truth"][proto.strategy.name, task.name])
         P.append(r)
         Q.append(q)
     poses, joints = np.concatenate(P, axis=1), np.concatenate(Q, axis=1)
@@ -167,6 +167,14 @@ def _trial_measurements(model: KinematicModel, proto: CalibrationProtocol, plan:
         bad = int(np.flatnonzero(~(np.isfinite(poses).all(axis=(1, 2)) & np.isfinite(joints).all(axis=(1, 2))))[0])
         Measurements(poses[bad], joints[bad], layout.leg, f"simulation, trial {trials[bad]}")  # names the value
     return poses, joints, layout
+
+
+def _truths(model: KinematicModel, protocols: dict[str, CalibrationProtocol], plans: dict[str, Plan],
+            cfg: dict) -> dict[tuple[str, str], tuple[np.ndarray, np.ndarray]]:
+    """With fixed real parameters: every design task's noise-free readings and reached poses, computed once."""
+    sim = VirtualMechanism(model, cfg["real"], cfg["noise"])
+    return {(proto.strategy.name, task.name): sim.true_poses(plans[name].designs[task.name][0])
+            for name, proto in protocols.items() for task in plans[name].tasks}
 
 
 @small_problems
@@ -257,6 +265,7 @@ def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
     plans = {name: proto.plan() for name, proto in protocols.items()}
     grid = proto.workspace.grid(n_grid) if evaluate else None
     cfg = {"seed": seed, "noise": noise, "real_sigma": real_sigma, "real": real or model.default_real or model.nominal}
+    cfg["truth"] = {} if real_sigma else _truths(model, protocols, plans, cfg)
     # the chunks do not depend on the executor, so every executor computes the same arrays
     executor = executor or SerialExecutor()
     size = int(chunk_size or 100)

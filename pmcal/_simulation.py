@@ -101,14 +101,16 @@ class VirtualMechanism:
         noisy_r, noisy_q = self.measure_arrays(poses, seeds)
         return [Measurements(r, q, np.asarray(leg, int), "simulation") for r, q in zip(noisy_r, noisy_q)]
 
-    def measure_arrays(self, poses: np.ndarray, seeds) -> tuple[np.ndarray, np.ndarray]:
+    def measure_arrays(self, poses: np.ndarray, seeds, truth: tuple[np.ndarray, np.ndarray] | None = None
+                       ) -> tuple[np.ndarray, np.ndarray]:
         """The measured poses ``(S, N, m)`` and joint readings ``(S, N, n_legs)`` of :meth:`measure_many`, stacked.
 
-        One row per seed, the true poses computed once; the numbers of ``measure_many``
-        without a :class:`Measurements` per seed (the Monte Carlo's batched path).
+        One row per seed, the true poses computed once (or given: ``truth``, what
+        :meth:`true_poses` returns for these poses); the numbers of ``measure_many`` without a
+        :class:`Measurements` per seed (the Monte Carlo's batched path).
         """
         poses = np.asarray(poses, float)
-        q, true = self.true_poses(poses)
+        q, true = self.true_poses(poses) if truth is None else truth
         sp = np.broadcast_to(np.asarray(self.noise.pose, float), (self.model.n_pose,))
         seeds = list(seeds)
         noisy_r = np.empty((len(seeds), *true.shape))
