@@ -10,7 +10,7 @@ with ``PMCAL_NO_CACHE=1`` (kernels lambdified, workspace searched), "cached" one
 run has filled the folder.
 
 :func:`bench_executors` times ``monte_carlo`` on the serial, process-pool and Dask executors at
-two trial counts, fits ``time = start-up + trials * cost per trial`` to each and reports the
+a small and a large trial count, derives each one's start-up and cost per trial and reports the
 trial count above which each parallel executor beats the serial one.
 """
 
@@ -83,27 +83,39 @@ def bench_startup(quick: bool = False) -> list[dict]:
     return out
 
 
-def _timed_mc(model, trials: int, kind: str, workers: int) -> tuple[float, object]:
-    """Wall time of ``monte_carlo`` on a freshly opened executor (its start-up included)."""
+def _timed_mc(model, kind: str, workers: int, small: int, large: int) -> tuple[float, float, float, object]:
+    """Open an executor, run ``monte_carlo`` on ``small`` trials (the workers start) and then on ``large``.
+
+    Returns the time to open the executor and run the small study (start-up included), the time
+    of the large study on the warm executor, the time of the designs alone, and the large result.
+    """
     from ._executors import make_executor
     from ._montecarlo import monte_carlo
+    from ._pipeline import COMPARED, CalibrationProtocol
 
     t0 = time.perf_counter()
+    for s in COMPARED:
+        CalibrationProtocol(model, strategy=s, seed=0).plan()
+    t_plan = time.perf_counter() - t0
+    t0 = time.perf_counter()
     with make_executor(kind, workers=workers) as ex:
-        res = monte_carlo(model, trials=trials, seed=0, executor=ex, n_grid=400)
-    return time.perf_counter() - t0, res
+        monte_carlo(model, trials=small, seed=0, executor=ex, n_grid=400)
+        t_first = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        res = monte_carlo(model, trials=large, seed=0, executor=ex, n_grid=400)
+        t_large = time.perf_counter() - t0
+    return t_first, t_large, t_plan, res
 
 
 def bench_executors(quick: bool = False) -> dict:
     """Serial vs process pool vs Dask for the 5R ``monte_carlo``: start-up, cost per trial, break-even.
 
-    Each executor is opened afresh and timed at two trial counts (chunks of 100 trials, several per
-    worker); a line
-    ``t = a + b * trials`` through the two points gives its start-up ``a`` (for the parallel
-    ones: the workers' start, imports and model rebuild from the cache) and cost per trial
-    ``b``. The break-even count is ``(a_parallel - a_serial) / (b_serial - b_parallel)``. The
-    numbers must be the same on every executor (the detail says whether they are). ``--quick``
-    times the process pool only.
+    Each executor is opened afresh and runs a small study (its workers start: interpreter,
+    imports, the model rebuilt from the cache) and then a large one on the warm workers. The
+    large run gives the cost per trial ``b`` (its time less the designs, over the trials); the
+    small one the start-up ``a`` (its time less ``small * b``). The break-even count is
+    ``(a_parallel - a_serial) / (b_serial - b_parallel)``. The numbers must be the same on every
+    executor (the detail says whether they are). ``--quick`` times the process pool only.
     """
     import numpy as np
 
@@ -112,28 +124,28 @@ def bench_executors(quick: bool = False) -> dict:
     model = build_model("planar-5r")
     model.workspace()
     workers = 2
-    small, large = (200, 600) if quick else (400, 1600)
+    small, large = (2 * workers * 100, 600) if quick else (2 * workers * 100, 2000)
     kinds = ["serial", "process"] + ([] if quick else ["dask"])
     fits: dict[str, tuple[float, float]] = {}
     results: dict[str, Any] = {}
     for kind in kinds:
         try:
-            t_small, _ = _timed_mc(model, small, kind, workers)
-            t_large, res = _timed_mc(model, large, kind, workers)
+            t_first, t_large, t_plan, res = _timed_mc(model, kind, workers, small, large)
         except Exception as exc:  # e.g. no dask installed: reported, not fatal
             fits[kind] = (float("nan"), float("nan"))
             results[kind] = f"{type(exc).__name__}: {exc}"
             continue
-        b = (t_large - t_small) / (large - small)
-        fits[kind] = (t_small - b * small, b)
+        b = max(t_large - t_plan, 0.0) / large
+        fits[kind] = (t_first - small * b, b)
         results[kind] = res
     ref = results["serial"]
     same = all(not isinstance(r, str) and all(
         np.array_equal(r.statistics[s].errors, ref.statistics[s].errors) for s in ref.statistics)
         for r in results.values())
     a_s, b_s = fits["serial"]
-    parts = [f"5R monte_carlo, both strategies, workspace RMS, chunks of 100, {workers} workers, timed at {small} "
-             f"and {large} trials: serial start-up {a_s:.2f} s (the designs), {b_s * 1e3:.3f} ms per trial"]
+    parts = [f"5R monte_carlo, both strategies, workspace RMS, chunks of 100, {workers} workers; start-up from a "
+             f"{small}-trial study on a fresh executor, cost per trial from a {large}-trial study on the warm one: "
+             f"serial start-up {a_s:.2f} s (the designs), {b_s * 1e3:.3f} ms per trial"]
     ratio = float("nan")
     for kind in kinds[1:]:
         a, b = fits[kind]
@@ -141,12 +153,13 @@ def bench_executors(quick: bool = False) -> dict:
             parts.append(f"{kind}: not measured ({results[kind]})")
             continue
         even = (a - a_s) / (b_s - b) if b < b_s else float("inf")
-        parts.append(f"{kind}: start-up {a:.2f} s, {b * 1e3:.3f} ms per trial, faster than serial above about "
-                     f"{even:.0f} trials" if np.isfinite(even) else f"{kind}: start-up {a:.2f} s, {b * 1e3:.3f} ms "
-                     "per trial, never faster than serial on this machine")
+        head = f"{kind}: start-up {a:.2f} s, {b * 1e3:.3f} ms per trial, "
+        parts.append(head + (f"faster than serial above about {even:.0f} trials" if np.isfinite(even)
+                             else "never faster than serial on this machine"))
         if kind == "process":
             ratio = (a_s + b_s * large) / (a + b * large)
-    parts.append(f"same numbers on every executor: {same}; ratio: serial time / process-pool time at {large} trials")
+    parts.append(f"same numbers on every executor: {same}; ratio: serial time / process-pool time for {large} "
+                 "trials, start-up included")
     return {"name": "executors: serial, process pool, Dask for monte_carlo",
             "baseline": "the serial executor (same trials, same numbers)", "ratio": float(ratio),
             "detail": "; ".join(parts)}
