@@ -9,6 +9,14 @@ compared to 1e-9), the paper's Gauss-Newton with the hand-written analytic Jacob
 stopping on its own), the sandwich covariance and Cramér-Rao bound of the errors-in-variables
 noise, and the workspace RMS on the same grid (calibrated IK, real closed-form FK), batched over
 trials. About 110 lines; :func:`numpy_study` is it.
+
+The compiled limit (an estimate by operation count, one core at about 3 GHz): per trial the
+workspace RMS takes 2 strategies x 377 grid points x about 12 transcendental calls (IK of two
+legs, closed-form FK), some 9,000 calls or 50-180 us; Gauss-Newton about 4,300 transcendental
+calls (IK and Jacobians, about five iterations, 36 + 72 residuals) and 150,000 flops of QR,
+70-140 us; noise, seeding and covariances about 20 us. So about 0.15-0.35 ms per trial in C,
+against 0.5-0.8 ms for pmcal and the numpy study on this machine: numpy's evaluation pass on
+long arrays is already near it, the per-iteration work on small matrices is not.
 """
 
 from __future__ import annotations

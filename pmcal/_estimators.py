@@ -132,7 +132,7 @@ def _lstsq(A: np.ndarray, b: np.ndarray) -> np.ndarray:
 
     One QR factorisation of the augmented ``[A | b]`` (triangular factor only: the reflectors
     are applied to ``b`` as they are to ``A``, no ``Q`` is formed), then back substitution on
-    ``R x = Q^T b``, vectorized over the stack. A zero pivot (a rank-deficient ``A``) gives a
+    ``R x = Q^T b``, vectorized over the stack (only the upper triangle of ``R`` is read). A zero pivot (a rank-deficient ``A``) gives a
     non-finite solution for that problem alone.
     """
     T, R, p = A.shape
@@ -140,8 +140,9 @@ def _lstsq(A: np.ndarray, b: np.ndarray) -> np.ndarray:
         Q, Rf = np.linalg.qr(A)
         c = np.einsum("trp,tr->tp", Q, b)
     else:
-        aug = np.asarray(np.linalg.qr(np.concatenate([A, b[..., None]], axis=2), mode="r"))
-        Rf, c = aug[:, :p, :p], aug[:, :p, p]
+        # LAPACK's geqrf output as it is ("raw", transposed): R is its upper triangle, read in place
+        h = np.asarray(np.linalg.qr(np.concatenate([A, b[..., None]], axis=2), mode="raw")[0])
+        Rf, c = np.ascontiguousarray(np.swapaxes(h, 1, 2)[:, :p, :p]), h[:, p, :p]
     return _back_substitution(Rf, c)
 
 

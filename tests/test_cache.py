@@ -207,3 +207,20 @@ def test_faster_search_same_radius(model5r, center):
     """Stopping each ray at its first failure and bisecting two levels per call gives the same bits."""
     assert inscribed_radius(model5r, model5r.nominal, center, 0.3) == _old_inscribed_radius(
         model5r, model5r.nominal, center, 0.3)
+
+
+def _worker_stats(model) -> dict:
+    """In a worker: the model arrives by pickling and is rebuilt from its spec; what did the cache do?"""
+    model.identification_jacobian(0, [[0.0, 1.2]], model.nominal.array[0])
+    return dict(_cache.STATS)
+
+
+def test_process_workers_start_warm(model5r):
+    """A spawned worker finds the kernels the parent wrote (the environment points it to the same folder)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    KinematicModel(model5r.spec)  # the entry exists in the session's cache folder
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        stats = pool.submit(_worker_stats, model5r).result(timeout=300)
+    assert stats["hit"] >= 1 and stats["write"] == 0
