@@ -134,8 +134,8 @@ def _compare(name: str, pool: np.ndarray, n_poses: int, n_starts: int, seed: int
     detail = (
         f"{_describe(pool, n_poses, n_starts)}: pmcal {t_pm:.4f} s (Fedorov bookkeeping, log det M = "
         f"{pm.value:.6g}, {pm.exchanges} exchanges), baseline {t_base:.4f} s ({_BASELINE_NAME}; "
-        f"log det M = {base.value:.6g}, {base.exchanges} exchanges); best of {repeats}; designs equal: {same}"
-        f"{_slower(t_pm, t_base)}"
+        f"log det M = {base.value:.6g}, {base.exchanges} exchanges); best of {repeats}{_slower(t_pm, t_base)}; "
+        f"designs equal: {same}"
     )
     return {"name": name, "baseline": _BASELINE_NAME, "ratio": t_base / t_pm, "detail": detail}
 
@@ -151,7 +151,7 @@ def _compare_large(quick: bool, seed: int) -> dict:
     if t_one * iterations <= budget:
         t_base, base = _timed(lambda: _design(pool, 18, _BASELINE, 1, seed), 1)
         same = bool(np.array_equal(pm.indices, base.indices))
-        detail = f"{head}; baseline whole design {t_base:.3f} s; designs equal: {same}{_slower(t_pm, t_base)}"
+        detail = f"{head}; baseline whole design {t_base:.3f} s{_slower(t_pm, t_base)}; designs equal: {same}"
         return {"name": f"pose design: exchange on {size:.0e} candidates", "baseline": _BASELINE_NAME,
                 "ratio": t_base / t_pm, "detail": detail}
     steps = max(1, int(budget // t_one))
@@ -162,7 +162,7 @@ def _compare_large(quick: bool, seed: int) -> dict:
         f"{head}; the baseline would need about {t_one * iterations:.0f} s for all {iterations} iterations "
         f"(one iteration with set-up: {t_one:.2f} s), more than the {budget:.0f} s budget, so both were timed "
         f"on the first {steps} iteration(s) only: pmcal {t_pm_k:.3f} s, baseline {t_base:.3f} s (ratio on "
-        f"those steps); designs equal after {steps} iteration(s): {same}{_slower(t_pm_k, t_base)}"
+        f"those steps){_slower(t_pm_k, t_base)}; designs equal after {steps} iteration(s): {same}"
     )
     return {"name": f"pose design: exchange on {size:.0e} candidates", "baseline": _BASELINE_NAME,
             "ratio": t_base / t_pm_k, "detail": detail}
