@@ -382,6 +382,12 @@ class CoupledLinearization(Linearization):
         """``other`` if ``take[0]`` (a batch of one)."""
         return other if bool(np.asarray(take).reshape(-1)[0]) else self
 
+    def take(self, trials: np.ndarray) -> Linearization:
+        """Itself (a batch of one); no trial at all is refused."""
+        if len(np.asarray(trials)) != 1:
+            raise ValueError("a coupled problem is a batch of one")
+        return self
+
     # -- what the covariance and the reports need -------------------------------------------------------
     def information(self) -> np.ndarray:
         """The reduced information (poses eliminated) of every parameter, ``(L n + ns)^2`` (dense)."""

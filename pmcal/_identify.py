@@ -25,6 +25,7 @@ from . import _covariance
 from ._estimators import Estimator, EstimatorFit, get_estimator
 from ._linearization import DenseLinearization
 from ._model import KinematicModel
+from ._threads import small_problems
 from ._types import NoiseModel
 from .exceptions import ConvergenceError, DataError, IdentifiabilityError, NotFittedError, UnreachablePoseError
 
@@ -321,6 +322,14 @@ class JointSpaceProblem:
         other.n_trials = 1
         return other
 
+    def subset(self, trials: np.ndarray) -> JointSpaceProblem:
+        """The problem of the data sets ``trials`` (indices), in that order (estimators drop finished ones)."""
+        other = object.__new__(JointSpaceProblem)
+        other.__dict__.update(self.__dict__)
+        other.poses, other.joints, other.x0 = self.poses[trials], self.joints[trials], self.x0[trials]
+        other.n_trials = len(trials)
+        return other
+
     @property
     def n_unknowns(self) -> int:
         """Number of unknowns per data set."""
@@ -336,10 +345,11 @@ class JointSpaceProblem:
         x[:, :, self.free] = np.asarray(z, float).reshape(self.n_trials, len(self.legs), self.free.size)
         return x
 
-    def evaluate(self, z: np.ndarray):
+    def evaluate(self, z: np.ndarray, noise: bool = True):
         """Residuals ``e (T, N, L)``, ``C (T, N, L, n_params)``, ``S (T, N, L, L)`` and ``reached (T, N, L)``.
 
         ``C`` holds every parameter's column; the unknowns are its free ones (``C[..., self.free]``).
+        With ``noise=False`` the noise covariance is not computed (``S`` is None).
         """
         T, N, L = self.n_trials, self.n_poses, len(self.legs)
         x = self.full(z)
@@ -354,6 +364,8 @@ class JointSpaceProblem:
             C[..., i, :] = Ci
             G[..., i, :] = Gi
             reached[..., i] = ok & np.isfinite(Ci).all(axis=-1) & np.isfinite(Gi).all(axis=-1)
+        if not noise:
+            return e, C, None, reached
         S = self.sq**2 * np.eye(L) + np.einsum("tnim,m,tnjm->tnij", G, self.sp**2, G)
         return e, C, S, reached
 
@@ -383,14 +395,15 @@ class JointSpaceProblem:
 
     def linearize(self, z: np.ndarray, weighted: bool) -> DenseLinearization:
         """The residuals ``b (T, N L)`` and Jacobian ``A (T, N L, p)`` for an estimator (:mod:`pmcal._estimators`)."""
-        e, C, S, reached = self.evaluate(z)
+        e, C, S, reached = self.evaluate(z, noise=weighted)
         valid = reached.all(axis=(1, 2))
         A = self.stacked(C)
         if weighted:
             e, A = self.whiten(np.where(valid[:, None, None, None], S, np.eye(S.shape[-1])), e, A)
         T = self.n_trials
-        b = np.where(valid[:, None], e.reshape(T, -1), 0.0)
-        A = np.where(valid[:, None, None], A.reshape(T, -1, self.n_unknowns), 0.0)
+        b, A = e.reshape(T, -1), A.reshape(T, -1, self.n_unknowns)
+        if not valid.all():  # zeros where the residuals cannot be evaluated
+            b, A = np.where(valid[:, None], b, 0.0), np.where(valid[:, None, None], A, 0.0)
         return DenseLinearization(b, A, valid)
 
     def unreachable(self, z: np.ndarray, t: int = 0) -> tuple[str, np.ndarray]:
@@ -474,8 +487,8 @@ class _Solution:
     valid: np.ndarray  # (T,)
 
 
-def _solve(problem: JointSpaceProblem, estimator: Estimator) -> _Solution:
-    """Run the estimator, then the covariance algebra at its solution."""
+def _solve(problem: JointSpaceProblem, estimator: Estimator, residuals: bool = True) -> _Solution:
+    """Run the estimator, then the covariance algebra at its solution (and the whitened residuals if asked)."""
     fit = estimator.fit(problem, problem.start())
     e, C, S, reached = problem.evaluate(fit.z)
     valid = reached.all(axis=(1, 2))
@@ -483,18 +496,20 @@ def _solve(problem: JointSpaceProblem, estimator: Estimator) -> _Solution:
     n = problem.model.n_params
     size = L * n
     free_all = np.flatnonzero(np.tile(problem.model.free, L))
-    S_safe = np.where(valid[:, None, None, None], S, np.eye(L))
+    every = bool(valid.all())
+    S_safe = S if every else np.where(valid[:, None, None, None], S, np.eye(L))
     if problem.noiseless:  # a stated noise of zero: exact to first order, no covariance to speak of
         cov = crb = np.zeros((T, size, size))
         white = np.zeros_like(e)
     else:
-        A = problem.stacked(np.where(valid[:, None, None, None], C, 0.0))
+        A = problem.stacked(C if every else np.where(valid[:, None, None, None], C, 0.0))
         cov, crb = _covariance.estimator_covariance(A, S_safe, estimator.weighted)
         cov, crb = _covariance.embed(cov, free_all, size), _covariance.embed(crb, free_all, size)
-        white = problem.whiten(S_safe, e)[0]
+        white = problem.whiten(S_safe, e)[0] if residuals else np.empty((T, 0, L))
     return _Solution(problem, fit, problem.full(fit.z), e, C, S, cov, crb, white, valid)
 
 
+@small_problems
 def identify(
     model: KinematicModel,
     legs: Sequence[int | str],
@@ -669,6 +684,7 @@ class LegIdentifier:
         return self._check().std
 
 
+@small_problems
 def identify_batch(
     model: KinematicModel,
     leg: int | str | Sequence[int | str],
@@ -722,11 +738,11 @@ def identify_batch(
     problem = _problem(model, legs, poses, joints, initial, noise)
     _check_start(problem, estimator, cond_limit)
     if estimator.batched:
-        sol = _solve(problem, estimator)
+        sol = _solve(problem, estimator, residuals=False)
         x, cov, crb, fit = sol.x.reshape(problem.n_trials, -1), sol.cov, sol.crb, sol.fit
         iterations, success, status = fit.iterations, fit.success & sol.valid, np.array(fit.status)
     else:  # an estimator that treats one data set at a time: trial by trial, the same estimator
-        parts = [_solve(problem.take(t), estimator) for t in range(problem.n_trials)]
+        parts = [_solve(problem.take(t), estimator, residuals=False) for t in range(problem.n_trials)]
         x = np.vstack([s.x.reshape(1, -1) for s in parts])
         cov, crb = np.concatenate([s.cov for s in parts]), np.concatenate([s.crb for s in parts])
         iterations = np.concatenate([s.fit.iterations for s in parts])

@@ -21,27 +21,36 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
-__all__ = ["Linearization", "DenseLinearization", "lstsq"]
+__all__ = ["Linearization", "DenseLinearization", "lstsq", "back_substitution"]
 
 
 def lstsq(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Least-squares solutions of a stack ``A (T, R, p)``, ``b (T, R)`` by Householder QR.
 
-    A trial whose triangular factor is singular gets NaN (the others are solved).
+    One QR factorisation of the augmented ``[A | b]`` (triangular factor only: the reflectors
+    are applied to ``b`` as they are to ``A``, no ``Q`` is formed), then back substitution on
+    ``R x = Q^T b``, vectorized over the stack (only the upper triangle of ``R`` is read). A
+    zero pivot (a rank-deficient ``A``) gives a non-finite solution for that problem alone.
     """
-    Q, R = np.linalg.qr(A)
-    rhs = np.einsum("trp,tr->tp", Q, b)
+    T, R, p = A.shape
+    if R < p + 1:  # too few rows to carry b along: the explicit Q
+        Q, Rf = np.linalg.qr(A)
+        c = np.einsum("trp,tr->tp", Q, b)
+    else:
+        # LAPACK's geqrf output as it is ("raw", transposed): R is its upper triangle, read in place
+        h = np.asarray(np.linalg.qr(np.concatenate([A, b[..., None]], axis=2), mode="raw")[0])
+        Rf, c = np.ascontiguousarray(np.swapaxes(h, 1, 2)[:, :p, :p]), h[:, p, :p]
+    return back_substitution(Rf, c)
+
+
+def back_substitution(U: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Solve upper-triangular stacks ``U (T, p, p) x = c (T, p)``, one row at a time over the whole stack."""
+    p = U.shape[-1]
+    x = np.empty(c.shape)
     with np.errstate(all="ignore"):
-        try:
-            return np.linalg.solve(R, rhs[..., None])[..., 0]
-        except np.linalg.LinAlgError:
-            out = np.full(rhs.shape, np.nan)
-            for t in range(R.shape[0]):
-                try:
-                    out[t] = np.linalg.solve(R[t], rhs[t])
-                except np.linalg.LinAlgError:
-                    pass
-            return out
+        for i in range(p - 1, -1, -1):
+            x[:, i] = (c[:, i] - np.einsum("tj,tj->t", U[:, i, i + 1 :], x[:, i + 1 :])) / U[:, i, i]
+    return x
 
 
 class Linearization(ABC):
@@ -74,6 +83,10 @@ class Linearization(ABC):
     @abstractmethod
     def merge(self, other: Linearization, take: np.ndarray) -> Linearization:
         """A linearisation with the trials of ``other`` where ``take (T,)`` is true, of this one elsewhere."""
+
+    @abstractmethod
+    def take(self, trials: np.ndarray) -> Linearization:
+        """The linearisation of some trials only (indices into the batch)."""
 
     def jacobian(self) -> np.ndarray:
         """The dense Jacobian ``A (T, R, p)`` (structured linearisations may build it on demand)."""
@@ -113,6 +126,10 @@ class DenseLinearization(Linearization):
         return DenseLinearization(np.where(take[:, None], other.b, self.b),
                                   np.where(take[:, None, None], other.A, self.A),
                                   np.where(take, other.valid, self.valid))
+
+    def take(self, trials: np.ndarray) -> DenseLinearization:
+        """Those trials' residuals and Jacobians."""
+        return DenseLinearization(self.b[trials], self.A[trials], self.valid[trials])
 
     def jacobian(self) -> np.ndarray:
         """``A``."""

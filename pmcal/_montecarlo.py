@@ -23,6 +23,7 @@ from ._progress import Progress
 from ._setup import MeasurementSetup
 from ._simulation import VirtualMechanism, disturbed_parameters
 from ._strategies import Strategy, get_strategy
+from ._threads import small_problems
 from ._types import NoiseModel
 from .exceptions import DataError
 
@@ -181,9 +182,41 @@ def _shared_statistics(st: StrategyStatistics) -> list[dict]:
     return out
 
 
-def _trial_measurements(proto: CalibrationProtocol, plan: Plan, trials: list[int], sims: list[VirtualMechanism],
-                        cfg: dict) -> list[Measurements]:
+def _trial_measurements(model: KinematicModel, proto: CalibrationProtocol, plan: Plan, trials: list[int],
+                        truths: list[ParameterSet], cfg: dict) -> tuple[np.ndarray, np.ndarray, Measurements]:
     """Every trial's measurements of a plan, drawn from the streams ``(seed, 6, trial, strategy, task)``.
+
+    Returns the measured poses ``(T, N, m)`` and joint readings ``(T, N, n_legs)`` of the
+    trials, stacked, and the first trial's :class:`Measurements` (the layout of the rows: their
+    tags). With fixed real parameters the noise-free readings and reached poses are computed
+    once and only the noise is drawn per trial (the same numbers as simulating each trial on
+    its own).
+    """
+    seed, noise = cfg["seed"], cfg["noise"]
+    stream = proto.strategy.stream
+    P, Q, tags = [], [], []
+    for task in plan.tasks:
+        poses = plan.designs[task.name][0]
+        tags.append(np.full(poses.shape[0], task.tag))
+        seeds = [_stream(seed, 6, t, stream, *task.trial_key) for t in trials]
+        if cfg["real_sigma"]:
+            draws = [VirtualMechanism(model, tr, noise).measure_arrays(poses, [sd]) for tr, sd in zip(truths, seeds)]
+            r, q = np.concatenate([d[0] for d in draws]), np.concatenate([d[1] for d in draws])
+        else:  # the noise-free readings and reached poses of the study, memoised (_truths)
+            r, q = VirtualMechanism(model, truths[0], noise).measure_arrays(poses, seeds, cfg["truth"][proto.strategy.name, task.name])
+        P.append(r)
+        Q.append(q)
+    poses, joints = np.concatenate(P, axis=1), np.concatenate(Q, axis=1)
+    layout = Measurements(poses[0], joints[0], np.concatenate(tags), "simulation")
+    if not (np.isfinite(poses).all() and np.isfinite(joints).all()):
+        bad = int(np.flatnonzero(~(np.isfinite(poses).all(axis=(1, 2)) & np.isfinite(joints).all(axis=(1, 2))))[0])
+        Measurements(poses[bad], joints[bad], layout.leg, f"simulation, trial {trials[bad]}")  # names the value
+    return poses, joints, layout
+
+
+def _setup_measurements(proto: CalibrationProtocol, plan: Plan, trials: list[int], sims: list[VirtualMechanism],
+                        cfg: dict) -> list[Measurements]:
+    """Every trial's measurements of a plan with a measurement setup, from the streams of :func:`_trial_measurements`.
 
     ``sims`` holds one virtual mechanism per trial, or a single one when the real parameters are
     fixed: then the noise-free readings and reached poses are computed once and only the noise
@@ -204,8 +237,17 @@ def _trial_measurements(proto: CalibrationProtocol, plan: Plan, trials: list[int
     return [Measurements.concatenate(p) for p in parts]
 
 
+def _truths(model: KinematicModel, protocols: dict[str, CalibrationProtocol], plans: dict[str, Plan],
+            cfg: dict) -> dict[tuple[str, str], tuple[np.ndarray, np.ndarray]]:
+    """With fixed real parameters: every design task's noise-free readings and reached poses, computed once."""
+    sim = VirtualMechanism(model, cfg["real"], cfg["noise"])
+    return {(proto.strategy.name, task.name): sim.true_poses(plans[name].designs[task.name][0])
+            for name, proto in protocols.items() for task in plans[name].tasks}
+
+
+@small_problems
 def _chunk(model: KinematicModel, protocols: dict[str, CalibrationProtocol], plans: dict[str, Plan], chunk: range,
-           cfg: dict, grid) -> list[dict]:
+           cfg: dict, grid) -> dict[str, tuple]:
     """Several trials of every strategy in one task, identified together.
 
     Each strategy's identification problems are solved for all the chunk's trials at once by
@@ -217,35 +259,60 @@ def _chunk(model: KinematicModel, protocols: dict[str, CalibrationProtocol], pla
     truths = [disturbed_parameters(model, cfg["real_sigma"], _stream(cfg["seed"], 5, t)) if cfg["real_sigma"]
               else cfg["real"] for t in trials]
     T = len(trials)
-    rows: list[dict] = [{} for _ in trials]
+    out: dict[str, tuple] = {}
     for name, proto in protocols.items():
-        sims = [VirtualMechanism(model, tr, cfg["noise"], setup=proto.setup) for tr in
-                (truths if cfg["real_sigma"] else truths[:1])]
-        truths = [sim.real for sim in sims] if cfg["real_sigma"] else [sims[0].real] * T  # in the setup's gauge
-        measured = _trial_measurements(proto, plans[name], trials, sims, cfg)
+        if proto.coupled:
+            out[name] = _setup_chunk(model, proto, plans[name], trials, truths, cfg, grid)
+            continue
+        poses, joints, layout = _trial_measurements(model, proto, plans[name], trials, truths, cfg)
         est, std, crb = np.empty((T, L, n)), np.empty((T, L, n)), np.empty((T, L, n))
-        ns = proto.shared.size
-        sh_est, sh_std, sh_crb = np.empty((T, ns)), np.empty((T, ns)), np.empty((T, ns))
         ok = np.ones(T, bool)
-        for res in proto.identify_batch(measured).values():
+        for res in proto._identify_arrays(poses, joints, layout).values():
             legs = list(res["legs"])
-            p = len(legs) * n
-            crb_all = np.sqrt(np.clip(np.einsum("tpp->tp", res["crb"]), 0.0, None))
-            est[:, legs] = res["x"][:, :p].reshape(T, len(legs), n)
-            std[:, legs] = res["std"][:, :p].reshape(T, len(legs), n)
-            crb[:, legs] = crb_all[:, :p].reshape(T, len(legs), n)
-            if len(res["shared"]):
-                sh_est[:], sh_std[:], sh_crb[:] = res["x"][:, p:], res["std"][:, p:], crb_all[:, p:]
+            est[:, legs] = res["x"].reshape(T, len(legs), n)
+            std[:, legs] = res["std"].reshape(T, len(legs), n)
+            crb[:, legs] = np.sqrt(np.clip(np.einsum("tpp->tp", res["crb"]), 0.0, None)).reshape(T, len(legs), n)
             ok &= res["success"]
         rms = rot = np.full(T, np.nan)
         if grid is not None:
             rms, rot = batch_positioning_rms(model, grid, est, truths)
-        real_shared = sims[0].shared_real if sims[0].shared_real is not None else np.empty(0)
-        for i in range(T):
-            rows[i][name] = (est[i] - truths[i].array, std[i], crb[i], bool(ok[i]), float(rms[i]), float(rot[i]),
-                             sh_est[i] - real_shared, sh_std[i], sh_crb[i])
-    return rows
+        real = np.stack([tr.array for tr in truths]) if cfg["real_sigma"] else truths[0].array
+        out[name] = (est - real, std, crb[0], ok, rms, rot, np.empty((T, 0)), np.empty((T, 0)), np.empty(0))
+    return out
 
+
+def _setup_chunk(model: KinematicModel, proto: CalibrationProtocol, plan: Plan, trials: list[int],
+                 truths: list[ParameterSet], cfg: dict, grid) -> tuple:
+    """The chunk's trials of a protocol with a measurement setup (shared parameters, poses unknown).
+
+    Each trial is identified on its own (:meth:`CalibrationProtocol.identify_batch`); the truth is
+    the virtual mechanism's, expressed in the setup's gauge.
+    """
+    L, n, T = model.n_legs, model.n_params, len(trials)
+    sims = [VirtualMechanism(model, tr, cfg["noise"], setup=proto.setup) for tr in
+            (truths if cfg["real_sigma"] else truths[:1])]
+    truths = [sim.real for sim in sims] if cfg["real_sigma"] else [sims[0].real] * T
+    measured = _setup_measurements(proto, plan, trials, sims, cfg)
+    est, std, crb = np.empty((T, L, n)), np.empty((T, L, n)), np.empty((T, L, n))
+    ns = proto.shared.size
+    sh_est, sh_std, sh_crb = np.empty((T, ns)), np.empty((T, ns)), np.empty((T, ns))
+    ok = np.ones(T, bool)
+    for res in proto.identify_batch(measured).values():
+        legs = list(res["legs"])
+        p = len(legs) * n
+        crb_all = np.sqrt(np.clip(np.einsum("tpp->tp", res["crb"]), 0.0, None))
+        est[:, legs] = res["x"][:, :p].reshape(T, len(legs), n)
+        std[:, legs] = res["std"][:, :p].reshape(T, len(legs), n)
+        crb[:, legs] = crb_all[:, :p].reshape(T, len(legs), n)
+        if len(res["shared"]):
+            sh_est[:], sh_std[:], sh_crb[:] = res["x"][:, p:], res["std"][:, p:], crb_all[:, p:]
+        ok &= res["success"]
+    rms = rot = np.full(T, np.nan)
+    if grid is not None:
+        rms, rot = batch_positioning_rms(model, grid, est, truths)
+    real_shared = sims[0].shared_real if sims[0].shared_real is not None else np.empty(0)
+    real = np.stack([tr.array for tr in truths])
+    return (est - real, std, crb[0], ok, rms, rot, sh_est - real_shared, sh_std, sh_crb[0])
 
 
 def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
@@ -308,27 +375,26 @@ def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
     plans = {name: proto.plan() for name, proto in protocols.items()}
     grid = proto.workspace.grid(n_grid) if evaluate else None
     cfg = {"seed": seed, "noise": noise, "real_sigma": real_sigma, "real": real or model.default_real or model.nominal}
+    cfg["truth"] = {} if real_sigma else _truths(model, {k: p for k, p in protocols.items() if not p.coupled}, plans, cfg)
     # the chunks do not depend on the executor, so every executor computes the same arrays
     executor = executor or SerialExecutor()
     size = int(chunk_size or 100)
     chunks = [range(a, min(a + size, trials)) for a in range(0, trials, size)]
     bar = Progress(trials, "monte carlo", enabled=progress)
     futures = [executor.submit(_chunk, model, protocols, plans, c, cfg, grid) for c in chunks]
-    rows: list[dict] = []
+    parts: list[dict] = []
     for c, fut in zip(chunks, futures):  # gathered in trial order whatever finishes first
-        rows.extend(fut.result())
+        parts.append(fut.result())
         bar.update(len(c))
     bar.close()
     out = {}
     for s in protocols:
-        err = np.stack([r[s][0] for r in rows])
-        std = np.stack([r[s][1] for r in rows])
-        conv = np.array([r[s][3] for r in rows])
-        rms = np.array([r[s][4] for r in rows]) if evaluate else np.empty(0)
-        rot = np.array([r[s][5] for r in rows]) if evaluate and orientation_columns(model).size else np.empty(0)
-        out[s] = StrategyStatistics(s, err, std, rows[0][s][2], rms, conv, len(plans[s].poses), rot,
-                                    np.stack([r[s][6] for r in rows]), np.stack([r[s][7] for r in rows]), rows[0][s][8],
-                                    protocols[s].shared.names)
+        err, std, conv, rms, rot = (np.concatenate([p[s][i] for p in parts]) for i in (0, 1, 3, 4, 5))
+        rms = rms if evaluate else np.empty(0)
+        rot = rot if evaluate and orientation_columns(model).size else np.empty(0)
+        out[s] = StrategyStatistics(s, err, std, parts[0][s][2], rms, conv, len(plans[s].poses), rot,
+                                    np.concatenate([p[s][6] for p in parts]), np.concatenate([p[s][7] for p in parts]),
+                                    parts[0][s][8], protocols[s].shared.names)
     settings = {"poses_per_leg": poses_per_leg, "weighted": weighted, "pooled": pooled, "criterion": criterion,
                 "method": proto.method, "noise": {"pose": noise.pose, "joint": noise.joint}, "real_sigma": real_sigma,
                 "grid_points": 0 if grid is None else int(len(grid)), "batched": proto.estimator.batched,

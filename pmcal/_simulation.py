@@ -138,19 +138,32 @@ class VirtualMechanism:
 
         Each is the same as ``measure(poses, leg, seed)``.
         """
-        poses = np.asarray(poses, float)
-        q, true = self.true_poses(poses)
         leg = np.asarray(leg, int)
         if not self.setup.is_default:
+            q, true = self.true_poses(np.asarray(poses, float))
             return self._sensor_measurements(q, true, leg, seeds)
+        noisy_r, noisy_q = self.measure_arrays(poses, seeds)
+        return [Measurements(r, q, leg, "simulation") for r, q in zip(noisy_r, noisy_q)]
+
+    def measure_arrays(self, poses: np.ndarray, seeds, truth: tuple[np.ndarray, np.ndarray] | None = None
+                       ) -> tuple[np.ndarray, np.ndarray]:
+        """The measured poses ``(S, N, m)`` and joint readings ``(S, N, n_legs)`` of :meth:`measure_many`, stacked.
+
+        One row per seed, the true poses computed once (or given: ``truth``, what
+        :meth:`true_poses` returns for these poses); the numbers of ``measure_many`` without a
+        :class:`Measurements` per seed (the Monte Carlo's batched path).
+        """
+        poses = np.asarray(poses, float)
+        q, true = self.true_poses(poses) if truth is None else truth
         sp = np.broadcast_to(np.asarray(self.noise.pose, float), (self.model.n_pose,))
-        out = []
-        for seed in seeds:
+        seeds = list(seeds)
+        noisy_r = np.empty((len(seeds), *true.shape))
+        noisy_q = np.empty((len(seeds), *q.shape))
+        for i, seed in enumerate(seeds):
             rng = np.random.default_rng(as_seed_sequence(seed))
-            noisy_r = true + rng.normal(size=true.shape) * sp
-            noisy_q = q + rng.normal(size=q.shape) * float(self.noise.joint)
-            out.append(Measurements(noisy_r, noisy_q, leg, "simulation"))
-        return out
+            noisy_r[i] = true + rng.normal(size=true.shape) * sp
+            noisy_q[i] = q + rng.normal(size=q.shape) * float(self.noise.joint)
+        return noisy_r, noisy_q
 
     def _sensor_measurements(self, q: np.ndarray, true: np.ndarray, leg: np.ndarray, seeds) -> list[Measurements]:
         """What the setup's sensor sees of the true poses (and the encoders), one set per seed."""
