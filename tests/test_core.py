@@ -7,9 +7,9 @@ import sys
 import textwrap
 
 import numpy as np
-import pmcal_planar5r
 import pytest
 import sympy
+from pmcal_plugins import planar5r
 
 import pmcal
 from pmcal._registry import Registry
@@ -34,21 +34,23 @@ def _fake_dist(root, dist, module, source, ep_name):
 
 BROKEN_IMPORT = "raise ImportError('the vendor SDK is missing')\n"
 UNDECLARED = """
-import sympy, pmcal, pmcal_planar5r, dataclasses
+import sympy, pmcal, dataclasses
+from pmcal_plugins import planar5r
 z = sympy.Symbol("zeta")
-LEG = dataclasses.replace(pmcal_planar5r.LEG, constraint=pmcal_planar5r.LEG.constraint + z)
-SPEC = dataclasses.replace(pmcal_planar5r.SPEC, name="bad-5r", leg=LEG)
+LEG = dataclasses.replace(planar5r.LEG, constraint=planar5r.LEG.constraint + z)
+SPEC = dataclasses.replace(planar5r.SPEC, name="bad-5r", leg=LEG)
 
 @pmcal.hookimpl
 def pmcal_mechanisms():
     return [SPEC]
 """
 DUPLICATE = """
-import pmcal, pmcal_planar5r
+import pmcal
+from pmcal_plugins import planar5r
 
 @pmcal.hookimpl
 def pmcal_mechanisms():
-    return [pmcal_planar5r.SPEC]
+    return [planar5r.SPEC]
 """
 
 
@@ -111,17 +113,17 @@ def test_autoload_can_be_switched_off_and_plugins_blocked(monkeypatch):
 
 def test_plugin_registered_by_hand():
     reg = Registry(autoload=False)
-    reg.register(pmcal_planar5r, "by-hand")
+    reg.register(planar5r, "by-hand")
     assert reg.names() == ["planar-5r"]
 
 
 # -- spec validation ---------------------------------------------------------------------------
 def _bad(**changes):
-    return dataclasses.replace(pmcal_planar5r.SPEC, name="bad", **changes)
+    return dataclasses.replace(planar5r.SPEC, name="bad", **changes)
 
 
 def test_undeclared_symbol_is_named():
-    leg = dataclasses.replace(pmcal_planar5r.LEG, constraint=pmcal_planar5r.LEG.constraint + sympy.Symbol("w"))
+    leg = dataclasses.replace(planar5r.LEG, constraint=planar5r.LEG.constraint + sympy.Symbol("w"))
     with pytest.raises(pmcal.SpecError, match=r"plugin 'me'.*'bad'.*\['w'\]"):
         pmcal._validate.validate_spec(_bad(leg=leg), plugin="me")
 
@@ -135,7 +137,7 @@ def test_undeclared_symbol_is_named():
     ],
 )
 def test_bad_nominal_values_are_named(values, pattern):
-    legs = (pmcal.LegData("1", values), pmcal_planar5r.SPEC.legs[1])
+    legs = (pmcal.LegData("1", values), planar5r.SPEC.legs[1])
     with pytest.raises(pmcal.SpecError, match=pattern):
         pmcal._validate.validate_spec(_bad(legs=legs), plugin="me")
 
@@ -173,9 +175,9 @@ def test_newton_forward_kinematics_matches_closed_form(model5r):
 
 def test_newton_inverse_kinematics_without_closed_form(model5r):
     x, y = sympy.symbols("x y", real=True)
-    seeds = [pmcal.IKBranch("elbows out", seed=b.solution + 0.05) for b in pmcal_planar5r.LEG.ik_branches[:1]]
-    leg = dataclasses.replace(pmcal_planar5r.LEG, ik_branches=tuple(seeds))
-    newton_model = pmcal.build_model(dataclasses.replace(pmcal_planar5r.SPEC, name="newton-5r", leg=leg))
+    seeds = [pmcal.IKBranch("elbows out", seed=b.solution + 0.05) for b in planar5r.LEG.ik_branches[:1]]
+    leg = dataclasses.replace(planar5r.LEG, ik_branches=tuple(seeds))
+    newton_model = pmcal.build_model(dataclasses.replace(planar5r.SPEC, name="newton-5r", leg=leg))
     poses = model5r.workspace().sample(200, np.random.default_rng(6))
     assert np.abs(newton_model.inverse(poses, model5r.nominal) - model5r.inverse(poses, model5r.nominal)).max() < 1e-12
 

@@ -37,12 +37,12 @@ def test_a_private_helper_is_named_as_private():
 def test_the_old_workspace_callback_signature_still_works_with_a_warning(model5r):
     import dataclasses
 
-    import pmcal_planar5r
+    from pmcal_plugins import planar5r
 
     def old_style(model, margin):  # the signature documented before the workspace context
         return pmcal.DiscWorkspace((0.0, 1.2), 0.3, margin)
 
-    spec = dataclasses.replace(pmcal_planar5r.SPEC, name="old-style-5r", workspace=old_style)
+    spec = dataclasses.replace(planar5r.SPEC, name="old-style-5r", workspace=old_style)
     with pytest.warns(DeprecationWarning, match=r"workspace\(model, margin\) is deprecated"):
         model = pmcal.build_model(spec)
     ws = model.workspace(0.2)
@@ -50,7 +50,7 @@ def test_the_old_workspace_callback_signature_still_works_with_a_warning(model5r
 
 
 def test_a_box_workspace_overriding_the_old_private_hooks_still_works():
-    import pmcal_gough
+    from pmcal_plugins import gough
 
     with pytest.warns(DeprecationWarning, match=r"_usable overrides a private method"):
         class Strict(pmcal.BoxWorkspace):
@@ -58,6 +58,6 @@ def test_a_box_workspace_overriding_the_old_private_hooks_still_works():
                 return super().usable(poses) & (poses[:, 0] > 0)
 
     model = pmcal.build_model("gough")
-    ws = Strict(model, pmcal_gough.BOX_LOWER, pmcal_gough.BOX_UPPER, 0.1, reference=(0.01, 0, 0.6, 0, 0, 0))
+    ws = Strict(model, gough.BOX_LOWER, gough.BOX_UPPER, 0.1, reference=(0.01, 0, 0.6, 0, 0, 0))
     poses = ws.sample(50, np.random.default_rng(0))
     assert (poses[:, 0] > 0).all()

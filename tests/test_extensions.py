@@ -77,11 +77,12 @@ def pmcal_strategies():
 '''
 
 DUPLICATE = '''
-import pmcal, pmcal_planar5r
+import pmcal
+from pmcal_plugins import planar5r
 
 @pmcal.hookimpl
 def pmcal_mechanisms():
-    return [pmcal_planar5r.SPEC]
+    return [planar5r.SPEC]
 '''
 
 

@@ -1,4 +1,4 @@
-"""Tests of the Gough-Stewart (6-UPS) reference plugin ``pmcal_gough`` (SI units: m, rad)."""
+"""Tests of the Gough-Stewart (6-UPS) reference plugin ``pmcal_plugins.gough`` (SI units: m, rad)."""
 
 from __future__ import annotations
 
@@ -15,10 +15,10 @@ import pmcal
 from pmcal._structure import check_symmetric
 
 try:
-    import pmcal_gough as G
+    from pmcal_plugins import gough as G
 except ImportError:  # not installed yet: test it from the source tree
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "plugins"))
-    import pmcal_gough as G
+    from pmcal_plugins import gough as G
 
 
 @pytest.fixture(scope="module")
@@ -252,7 +252,7 @@ def test_workspace_kernel_matches_the_framework(model, ws):
 @pytest.mark.parametrize("scale", [1.0, 2.5])
 def test_fast_conditioning_test_equals_the_svd(ws, scale):
     """The Gram/Cholesky margin test decides exactly as the SVD index, in and beyond the box."""
-    from pmcal_gough._workspace import _conditioned, _inverse_condition
+    from pmcal_plugins.gough._workspace import _conditioned, _inverse_condition
 
     centre = (ws.lower + ws.upper) / 2
     u = np.random.default_rng(23).uniform(-0.5, 0.5, size=(20_000, 6))

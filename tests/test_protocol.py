@@ -6,9 +6,9 @@ import dataclasses
 
 import networkx as nx
 import numpy as np
-import pmcal_planar5r
 import pytest
 import sympy
+from pmcal_plugins import planar5r
 
 import pmcal
 from pmcal._identify import LegIdentifier, identifiability, identify
@@ -113,7 +113,7 @@ def test_redundant_parameters_are_named(model5r):
     # a second encoder offset, additive with gamma: only gamma + delta is identifiable
     x, y = sympy.symbols("x y", real=True)
     delta = sympy.Symbol("delta", real=True)
-    leg = pmcal_planar5r.LEG
+    leg = planar5r.LEG
     theta = leg.parameters[4].symbol * leg.joint.symbol + leg.parameters[5].symbol + delta
     l, L, Ax, Ay = (p.symbol for p in leg.parameters[:4])
     gamma = leg.parameters[5].symbol
@@ -121,8 +121,8 @@ def test_redundant_parameters_are_named(model5r):
     new_leg = dataclasses.replace(
         leg, constraint=f, parameters=(*leg.parameters, pmcal.Parameter(delta, "rad", "second offset")),
         ik_branches=(pmcal.IKBranch("x", solution=leg.ik_branches[0].solution.subs(gamma, gamma + delta)),))
-    legs = tuple(pmcal.LegData(d.name, {**d.nominal, "delta": 0.0}) for d in pmcal_planar5r.SPEC.legs)
-    spec = dataclasses.replace(pmcal_planar5r.SPEC, name="redundant-5r", leg=new_leg, legs=legs, working_mode="x")
+    legs = tuple(pmcal.LegData(d.name, {**d.nominal, "delta": 0.0}) for d in planar5r.SPEC.legs)
+    spec = dataclasses.replace(planar5r.SPEC, name="redundant-5r", leg=new_leg, legs=legs, working_mode="x")
     model = pmcal.build_model(spec)
     poses = model5r.workspace().sample(30, np.random.default_rng(0))
     C = model.identification_jacobian(0, poses, model.nominal.array[0], q=model5r.inverse(poses, model5r.nominal)[:, 0])

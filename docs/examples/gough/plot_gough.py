@@ -17,7 +17,7 @@ import numpy as np
 
 import pmcal
 
-model = pmcal.build_model("gough")   # registered by the bundled plugin pmcal_gough
+model = pmcal.build_model("gough")   # registered by the bundled plugin pmcal_plugins.gough
 spec = model.spec
 print(f"{model.name}: {model.n_legs} legs, {model.n_params} parameters per leg "
       f"({', '.join(spec.leg.parameter_names)}), pose {spec.pose_names}")

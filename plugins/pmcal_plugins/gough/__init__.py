@@ -61,7 +61,7 @@ Measurement noise (the defaults of :attr:`SPEC.noise`)
 
 Usable workspace
 ----------------
-:class:`~pmcal_gough.GoughWorkspace`: the box ``|x|, |y| <= 0.1`` m,
+:class:`~pmcal_plugins.gough.GoughWorkspace`: the box ``|x|, |y| <= 0.1`` m,
 ``|z - Z0| <= 0.08`` m, ``|a|, |b|, |c| <= 0.25`` rad, restricted to poses with every leg
 length within its limits, the homogenised conditioning index (orientation columns of ``dq/dr``
 divided by ``R_PLATFORM``) at least the margin, and the assembly mode of the neutral pose.
@@ -316,7 +316,7 @@ def make_spec(gain: bool = False) -> MechanismSpec:
             "characteristic_length": R_PLATFORM,
             "noise": "position 1e-5 m (laser tracker), orientation 1e-4 rad (6-DOF probe), "
             "leg length 1e-6 m (linear encoder)",
-            "real_parameters": "nominal + fixed draws of sigma 1 mm (pmcal_gough.DISTURBANCES)"
+            "real_parameters": "nominal + fixed draws of sigma 1 mm (pmcal_plugins.gough.DISTURBANCES)"
             + (" and sigma 5e-4 on g (GAIN_DISTURBANCES)" if gain else ""),
         },
     )
