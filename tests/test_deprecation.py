@@ -61,3 +61,20 @@ def test_a_box_workspace_overriding_the_old_private_hooks_still_works():
     ws = Strict(model, gough.BOX_LOWER, gough.BOX_UPPER, 0.1, reference=(0.01, 0, 0.6, 0, 0, 0))
     poses = ws.sample(50, np.random.default_rng(0))
     assert (poses[:, 0] > 0).all()
+
+
+@pytest.mark.parametrize("old, new", [("pmcal_planar5r", "pmcal_plugins.planar5r"), ("pmcal_gough", "pmcal_plugins.gough")])
+def test_the_former_plugin_module_names_still_import_with_a_warning(old, new, monkeypatch):
+    import sys
+
+    monkeypatch.delitem(sys.modules, old, raising=False)
+    with pytest.warns(DeprecationWarning, match=rf"{old} is deprecated: import {new}"):
+        module = importlib.import_module(old)
+    current = importlib.import_module(new)
+    assert module is current and module.SPEC is current.SPEC
+    if old == "pmcal_gough":
+        from pmcal_gough._workspace import GoughWorkspace  # a submodule is the same module, not a copy
+
+        assert GoughWorkspace is current.GoughWorkspace
+    for name in [n for n in sys.modules if n == old or n.startswith(old + ".")]:
+        monkeypatch.delitem(sys.modules, name)

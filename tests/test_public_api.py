@@ -84,3 +84,22 @@ def test_import_pmcal_imports_no_implementation_module():
     code = "import sys, pmcal; print(sorted(m for m in sys.modules if m.startswith('pmcal.')))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
+
+
+def test_one_version_source():
+    import importlib.metadata
+    import subprocess
+    import sys
+    import tomllib
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    declared = tomllib.loads((root / "pyproject.toml").read_text(encoding="utf-8"))["project"]["version"]
+    assert pmcal.__version__ == importlib.metadata.version("pmcal") == declared
+    out = subprocess.run([sys.executable, "-m", "pmcal", "--version"], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == f"pmcal {declared}"
+    from pmcal_plugins import gough, planar5r
+
+    assert planar5r.__version__ == gough.__version__ == declared
+    cff = (root / "CITATION.cff").read_text(encoding="utf-8")
+    assert f'version: "{declared}"' in cff

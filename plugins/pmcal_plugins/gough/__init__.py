@@ -94,7 +94,7 @@ from pmcal import (
 from ._rotation import rotation
 from ._workspace import GoughWorkspace
 
-__version__ = "0.1.0"
+__version__ = pmcal.__version__  # one version source: the pmcal distribution that ships the plugin
 
 __all__ = [
     "SPEC",

@@ -32,7 +32,7 @@ import sympy
 import pmcal
 from pmcal import Coordinate, IKBranch, Joint, LegData, LegTemplate, MechanismSpec, NoiseModel, Parameter
 
-__version__ = "0.1.0"
+__version__ = pmcal.__version__  # one version source: the pmcal distribution that ships the plugin
 
 x, y = sympy.symbols("x y", real=True)
 q = sympy.Symbol("q", real=True)
