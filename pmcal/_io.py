@@ -51,7 +51,7 @@ __all__ = [
 LEG_COLUMN = "leg"
 PARAMETER_FORMAT = "pmcal-parameters"
 PARAMETER_FORMAT_VERSION = 1
-_RESERVED = ("format", "version", "mechanism", "plugin_version", "units", "legs", "covariance")
+_RESERVED = ("format", "version", "mechanism", "plugin_version", "units", "legs", "covariance", "provenance")
 
 
 # -- helpers ---------------------------------------------------------------------------------
@@ -113,7 +113,16 @@ def _units_comment(model: KinematicModel) -> str:
     return f"SI units: {pose}; joint readings {joints}"
 
 
-def _csv_text(model: KinematicModel, kind: str, poses, joints, legs, comment: str | None) -> str:
+def _provenance_record(model: KinematicModel, record: Mapping[str, Any] | None) -> Mapping[str, Any]:
+    from ._provenance import provenance
+
+    return provenance(model) if record is None else record
+
+
+def _csv_text(model: KinematicModel, kind: str, poses, joints, legs, comment: str | None,
+              record: Mapping[str, Any] | None = None) -> str:
+    from ._provenance import provenance_lines
+
     poses = np.asarray(poses, float)
     joints = np.asarray(joints, float)
     legs = np.asarray(legs, int).reshape(-1)
@@ -138,6 +147,8 @@ def _csv_text(model: KinematicModel, kind: str, poses, joints, legs, comment: st
     if comment:
         for line in str(comment).splitlines():
             buf.write(f"# {line}\n")
+    for line in provenance_lines(_provenance_record(model, record)):
+        buf.write(f"# {line}\n")
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(measurement_columns(model))
     for i in range(N):
@@ -151,7 +162,7 @@ def _csv_text(model: KinematicModel, kind: str, poses, joints, legs, comment: st
 
 # -- measurements ----------------------------------------------------------------------------
 def write_measurements(path: str | os.PathLike, model: KinematicModel, measurements: Measurements, *,
-                       comment: str | None = None) -> None:
+                       comment: str | None = None, provenance: Mapping[str, Any] | None = None) -> None:
     """Write measurements to a CSV file (atomically, bit-exact floats).
 
     Parameters
@@ -162,18 +173,22 @@ def write_measurements(path: str | os.PathLike, model: KinematicModel, measureme
     measurements : Measurements
     comment : str, optional
         Extra comment lines written after the header comment.
+    provenance : dict, optional
+        The provenance record (:mod:`pmcal._provenance`: versions, date, command, input files'
+        SHA-256), written as comment lines; default one naming this process's command line.
 
     Raises
     ------
     MeasurementFileError
         When the measurements do not fit the mechanism or the file cannot be written.
     """
-    text = _csv_text(model, "measurements", measurements.poses, measurements.joints, measurements.leg, comment)
+    text = _csv_text(model, "measurements", measurements.poses, measurements.joints, measurements.leg, comment,
+                     provenance)
     _atomic_write(path, text, MeasurementFileError)
 
 
 def write_plan(path: str | os.PathLike, model: KinematicModel, poses, legs, commands, *,
-               comment: str | None = None) -> None:
+               comment: str | None = None, provenance: Mapping[str, Any] | None = None) -> None:
     """Write a measurement plan: the poses to visit and the joint commands that reach them.
 
     The plan has the columns of a measurement file, the ``q`` columns holding the commands of
@@ -191,9 +206,13 @@ def write_plan(path: str | os.PathLike, model: KinematicModel, poses, legs, comm
     commands : array_like, shape (N, n_legs)
         Joint commands (SI units).
     comment : str, optional
+        Extra comment lines written after the header comment.
+    provenance : dict, optional
+        The provenance record, written as comment lines (as in :func:`write_measurements`).
     """
     text = _csv_text(model, "plan", poses, commands, legs,
-                     comment or "q columns: nominal-model joint commands; replace pose and q cells by the measured values")
+                     comment or "q columns: nominal-model joint commands; replace pose and q cells by the measured values",
+                     provenance)
     _atomic_write(path, text, MeasurementFileError)
 
 
@@ -313,7 +332,8 @@ def _flat_names(model: KinematicModel) -> list[str]:
 
 
 def write_parameters(path: str | os.PathLike, model: KinematicModel, params: ParameterSet, *,
-                     covariance=None, std=None, extra: Mapping[str, Any] | None = None) -> None:
+                     covariance=None, std=None, extra: Mapping[str, Any] | None = None,
+                     provenance: Mapping[str, Any] | None = None) -> None:
     """Write a parameter file (JSON, SI units), atomically.
 
     Parameters
@@ -329,6 +349,9 @@ def write_parameters(path: str | os.PathLike, model: KinematicModel, params: Par
     extra : mapping, optional
         More JSON-ready top-level entries (e.g. ``{"report": ...}``); may not replace the
         format's own keys.
+    provenance : dict, optional
+        The ``"provenance"`` entry (versions, date, command, input files' SHA-256); default one
+        naming this process's command line.
 
     Raises
     ------
@@ -373,6 +396,7 @@ def write_parameters(path: str | os.PathLike, model: KinematicModel, params: Par
         "units": "SI (m, rad)",
         "legs": legs,
         "covariance": None if cov is None else {"order": _flat_names(model), "matrix": cov.tolist()},
+        "provenance": dict(_provenance_record(model, provenance)),
     }
     for key, value in (extra or {}).items():
         if key in _RESERVED:

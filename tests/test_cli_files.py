@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -215,3 +216,27 @@ def test_simulate_write_measurements_needs_one_strategy(capsys, tmp_path):
     _fails(capsys, ["simulate", "planar-5r", "--write-measurements", str(tmp_path / "m.csv")],
            "--write-measurements", "--strategy divide-and-conquer")
     assert not (tmp_path / "m.csv").exists()
+
+
+def test_files_carry_their_provenance(tmp_path, capsys, csv_path):
+    import hashlib
+
+    import pmcal
+
+    out = tmp_path / "cal.json"
+    assert main(["identify", "planar-5r", str(csv_path), "-o", str(out)]) == 0
+    prov = json.loads(out.read_text())["provenance"]
+    assert prov["inputs"] == [{"role": "measurements", "path": str(csv_path),
+                               "sha256": hashlib.sha256(csv_path.read_bytes()).hexdigest()}]
+    assert prov["pmcal"] == pmcal.__version__ and prov["mechanism"] == "planar-5r"
+    assert prov["plugin"] == {"name": "planar-5r", "distribution": "pmcal", "version": pmcal.__version__}
+    assert prov["command"] == f"pmcal identify planar-5r {csv_path} -o {out}"
+    assert re.fullmatch(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\dZ", prov["date"])
+    # a plan designed from that parameter file names it, in its comment header, and still reads back
+    plan = tmp_path / "plan.csv"
+    assert main(["design", "planar-5r", "--poses-per-leg", "6", "--nominal", str(out), "-o", str(plan)]) == 0
+    comments = [s for s in plan.read_text().splitlines() if s.startswith("#")]
+    digest = hashlib.sha256(out.read_bytes()).hexdigest()
+    assert f"# input (nominal): {out} sha256 {digest}" in comments
+    assert any(s.startswith(f"# written by pmcal {pmcal.__version__}; plugin planar-5r") for s in comments)
+    assert len(read_measurements(plan, build_model("planar-5r"))) == 12

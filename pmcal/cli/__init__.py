@@ -43,7 +43,9 @@ def _version() -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
+    args.argv = ["pmcal", *argv]  # the command line, for the provenance of the files written
     if not getattr(args, "func", None):
         parser.print_help()
         return 2

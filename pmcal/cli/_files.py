@@ -22,7 +22,7 @@ from .._types import NoiseModel
 from .._workflow import design_plan, evaluate_parameters, identify_measurements, predicted_error_map
 from ..exceptions import DataError
 from ._choices import add_criterion, add_method, add_strategy
-from ._model_args import add_mechanism_arguments, model_from
+from ._model_args import add_mechanism_arguments, model_from, provenance_of
 
 _UNITS = "All quantities are SI units: lengths in metres (m), angles in radians (rad)."
 
@@ -102,7 +102,8 @@ def cmd_design(args: argparse.Namespace) -> int:
                f"{args.poses_per_leg} poses per leg, seed {args.seed}"
                + (f", nominal {args.nominal}" if args.nominal else "")
                + "\nq columns: joint commands of the nominal model; replace pose and q cells by the measured values")
-    write_plan(args.output, model, poses, legs, commands, comment=comment)
+    write_plan(args.output, model, poses, legs, commands, comment=comment,
+               provenance=provenance_of(args, model, nominal=args.nominal))
     print(f"wrote {len(poses)} poses to {args.output}")
     return 0
 
@@ -128,7 +129,8 @@ def cmd_identify(args: argparse.Namespace) -> int:
                                    method=args.method)
     doc = {"mechanism": model.name, **report.to_dict()}
     write_parameters(args.output, model, report.parameters, covariance=report.covariance, std=report.std,
-                     extra={"report": doc})
+                     extra={"report": doc},
+                     provenance=provenance_of(args, model, measurements=args.measurements, nominal=args.nominal))
     for o in report.outliers:
         print(f"pmcal identify: warning: {meas.source}, line {o['line']}: probable outlier for leg {o['leg']} "
               f"(joint residual {o['residual']:.3g}, whitened above 4)", file=sys.stderr)

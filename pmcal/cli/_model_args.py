@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
 from .._model import KinematicModel
 from .._registry import build_model
@@ -24,3 +25,11 @@ def model_from(args: argparse.Namespace) -> KinematicModel:
     if fix is not None:
         model = model.with_fixed([n.strip() for n in fix.split(",") if n.strip()])
     return model
+
+
+def provenance_of(args: argparse.Namespace, model: KinematicModel, **inputs: str | None) -> dict[str, Any]:
+    """The provenance record of a file a command writes: its command line and input files by role."""
+    from .._provenance import input_digests, provenance
+
+    files = [(role.replace("_", " "), path) for role, path in inputs.items() if path is not None]
+    return provenance(model, inputs=input_digests(files), command=getattr(args, "argv", None))

@@ -26,7 +26,7 @@ from .._studies import real_parameters, run_simulation, stated_noise
 from .._types import NoiseModel
 from ..exceptions import DataError
 from ._choices import add_criterion, add_method, add_strategy
-from ._model_args import add_mechanism_arguments, model_from
+from ._model_args import add_mechanism_arguments, model_from, provenance_of
 
 __all__ = ["register", "cmd_simulate", "cmd_compare", "cmd_demo", "format_summary", "format_compare"]
 _DEMO_MECHANISM = "planar-5r"
@@ -277,7 +277,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         res = results[strategies[0]]
         write_measurements(args.write_measurements, model, res.measurements,
                            comment=f"simulated by pmcal simulate {model.name}: strategy {strategies[0]}, seed {args.seed}, "
-                                   f"real parameters {real_info.get('source', 'embedded')}")
+                                   f"real parameters {real_info.get('source', 'embedded')}",
+                           provenance=provenance_of(args, model))
         written = [*figures, str(args.write_measurements)]
     else:
         written = figures
