@@ -3,7 +3,8 @@
 The local positioning error at a target pose (Figure 4 of the paper): command the joints from
 the *calibrated* inverse kinematics at the target, let the *real* mechanism move (real forward
 kinematics), and measure the distance to the target. Position (m) and orientation (rad)
-coordinates are told apart by their units and reported separately.
+coordinates are told apart by their units and reported separately; the orientation error is the
+true rotation angle (:mod:`pmcal._rotations`).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import numpy as np
 
 from ._model import KinematicModel
 from ._parameters import ParameterSet
+from ._rotations import orientation_error
 
 __all__ = [
     "position_columns",
@@ -43,16 +45,16 @@ def positioning_errors(model: KinematicModel, targets, calibrated: ParameterSet,
     Returns
     -------
     dict
-        ``"position"`` (N,) in m, and ``"orientation"`` (N,) in rad when the pose has angles.
+        ``"position"`` (N,) in m, and ``"orientation"`` (N,), the rotation angle in rad, when the pose has angles.
     """
     targets = np.asarray(targets, float)
     q = model.inverse(targets, calibrated)
     reached = model.forward(q, real, seed=targets)
     d = reached - targets
     out = {"position": np.linalg.norm(d[:, position_columns(model)], axis=1)}
-    rot = orientation_columns(model)
-    if rot.size:
-        out["orientation"] = np.linalg.norm(d[:, rot], axis=1)
+    rot = orientation_error(model.spec, reached, targets)
+    if rot is not None:
+        out["orientation"] = rot
     return out
 
 
@@ -94,8 +96,8 @@ def batch_positioning_rms(model: KinematicModel, targets, estimates: np.ndarray,
         reached_poses = np.stack([model.forward(q[t], truths[t], seed=targets) for t in range(T)])
     d = reached_poses - grid
     rms = np.sqrt(np.mean(np.sum(d[..., position_columns(model)] ** 2, axis=2), axis=1))
-    rot_cols = orientation_columns(model)
-    rot = np.sqrt(np.mean(np.sum(d[..., rot_cols] ** 2, axis=2), axis=1)) if rot_cols.size else np.full(T, np.nan)
+    angle = orientation_error(model.spec, reached_poses, grid)
+    rot = np.sqrt(np.mean(angle**2, axis=1)) if angle is not None else np.full(T, np.nan)
     return np.where(ok, rms, np.nan), np.where(ok, rot, np.nan)
 
 

@@ -245,6 +245,13 @@ class MechanismSpec:
         arc lengths at this radius. Without it the units are mixed as they are.
     extras : Mapping[str, Any]
         Anything else a plugin wants ``pmcal info`` to show.
+    orientation_convention : str, optional
+        How the pose's angle coordinates (unit ``"rad"``, in pose order) parametrise the
+        platform's rotation: a scipy Euler sequence (lower case: rotations about the fixed axes,
+        upper case: about the moving axes), e.g. ``"xyz"`` for ``R = Rz(c) Ry(b) Rx(a)``.
+        Orientation errors are then true rotation angles. Not needed for a single angle (a
+        planar rotation); without it, several angles are compared by the norm of their
+        differences (logged as a warning).
     """
 
     name: str
@@ -263,6 +270,7 @@ class MechanismSpec:
     idle_freedoms: int = 0
     characteristic_length: float | None = None
     extras: Mapping[str, Any] = field(default_factory=dict)
+    orientation_convention: str | None = None
 
     @property
     def leg_names(self) -> tuple[str, ...]:

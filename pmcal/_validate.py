@@ -101,6 +101,9 @@ def validate_spec(spec: MechanismSpec, plugin: str = "<unknown>") -> None:
     from ._workspace import check_workspace_signature
 
     check_workspace_signature(spec, plugin)
+    from ._rotations import check_convention
+
+    check_convention(spec.orientation_convention, sum(c.unit == "rad" for c in spec.pose), where)
     _check_chain(spec, where)
     _check_ik(spec, where)
 

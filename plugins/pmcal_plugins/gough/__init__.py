@@ -297,6 +297,7 @@ def make_spec(gain: bool = False) -> MechanismSpec:
         spatial=True,
         idle_freedoms=0,
         characteristic_length=R_PLATFORM,
+        orientation_convention="xyz",  # R = Rz(c) Ry(b) Rx(a): extrinsic rotations about x, y, z
         extras={
             "orientation": (
                 "R = Rz(c) Ry(b) Rx(a): roll a, pitch b, yaw c (rad) about the fixed base axes; "
