@@ -62,10 +62,12 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "UnreachablePoseError", "WorkspaceError", "SpecWarning",
     ),
     ".plugin": ("hookimpl", "hookspec",),
+    "._accuracy": ("held_out_accuracy", "iso9283", "repeat_groups", ),
     "._studies": ("run_simulation",),
 }
 
 if TYPE_CHECKING:  # pragma: no cover
+    from ._accuracy import held_out_accuracy, iso9283, repeat_groups
     from ._design import (
         CRITERIA,
         DesignCriterion,
@@ -295,6 +297,9 @@ __all__ = [
     "BoxWorkspace",
     "inscribed_radius",
     "maximal_inscribed_disc",
+    "held_out_accuracy",
+    "iso9283",
+    "repeat_groups",
     # errors
     "PmcalError",
     "PluginError",

@@ -9,6 +9,9 @@ one column per pose coordinate
     Named as the mechanism names them (``x``, ``y``), in the coordinate's SI unit.
 ``q<leg>``
     One per leg: that leg's joint reading (``q1``, ``q2``), in the joint's SI unit.
+``pose_id``
+    Optional. The commanded pose the row is a visit of: rows with the same label are repeated
+    visits of one commanded pose (ISO 9283 accuracy and repeatability); empty for no repeat.
 
 Parameter files are JSON (``"format": "pmcal-parameters"``). Floats are written with
 ``repr`` precision, so a round trip is exact to the bit. Every writer is atomic: the text is
@@ -38,6 +41,7 @@ from .exceptions import MeasurementFileError, ParameterFileError, PmcalError
 
 __all__ = [
     "LEG_COLUMN",
+    "POSE_ID_COLUMN",
     "PARAMETER_FORMAT",
     "PARAMETER_FORMAT_VERSION",
     "measurement_columns",
@@ -49,6 +53,7 @@ __all__ = [
 ]
 
 LEG_COLUMN = "leg"
+POSE_ID_COLUMN = "pose_id"
 PARAMETER_FORMAT = "pmcal-parameters"
 PARAMETER_FORMAT_VERSION = 1
 _RESERVED = ("format", "version", "mechanism", "plugin_version", "units", "legs", "covariance", "provenance")
@@ -120,7 +125,7 @@ def _provenance_record(model: KinematicModel, record: Mapping[str, Any] | None) 
 
 
 def _csv_text(model: KinematicModel, kind: str, poses, joints, legs, comment: str | None,
-              record: Mapping[str, Any] | None = None) -> str:
+              record: Mapping[str, Any] | None = None, pose_id=None) -> str:
     from ._provenance import provenance_lines
 
     poses = np.asarray(poses, float)
@@ -144,18 +149,21 @@ def _csv_text(model: KinematicModel, kind: str, poses, joints, legs, comment: st
     buf.write(f"# mechanism: {model.name}\n")
     buf.write(f"# {_units_comment(model)}\n")
     buf.write("# leg: the leg whose experiment the pose belongs to; empty = every leg uses the pose\n")
+    if pose_id is not None:
+        buf.write(f"# {POSE_ID_COLUMN}: rows with the same label are visits of one commanded pose\n")
     if comment:
         for line in str(comment).splitlines():
             buf.write(f"# {line}\n")
     for line in provenance_lines(_provenance_record(model, record)):
         buf.write(f"# {line}\n")
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(measurement_columns(model))
+    w.writerow(measurement_columns(model) + ([POSE_ID_COLUMN] if pose_id is not None else []))
     for i in range(N):
         w.writerow([
             "" if legs[i] == COMMON else model.legs[legs[i]],
             *(repr(float(v)) for v in poses[i]),
             *(repr(float(v)) for v in joints[i]),
+            *([str(pose_id[i])] if pose_id is not None else []),
         ])
     return buf.getvalue()
 
@@ -183,7 +191,7 @@ def write_measurements(path: str | os.PathLike, model: KinematicModel, measureme
         When the measurements do not fit the mechanism or the file cannot be written.
     """
     text = _csv_text(model, "measurements", measurements.poses, measurements.joints, measurements.leg, comment,
-                     provenance)
+                     provenance, measurements.pose_id)
     _atomic_write(path, text, MeasurementFileError)
 
 
@@ -239,12 +247,12 @@ def read_measurements(path: str | os.PathLike, model: KinematicModel) -> Measure
     """
     src = str(path)
     text = _read_text(path, MeasurementFileError)
-    expected = measurement_columns(model)
-    required = expected[1:]
+    expected = [*measurement_columns(model), POSE_ID_COLUMN]
+    required = expected[1:-1]
     header: list[str] | None = None
     index: dict[str, int] = {}
     header_line = 0
-    poses, joints, legs, lines = [], [], [], []
+    poses, joints, legs, lines, ids = [], [], [], [], []
     for lineno, raw in enumerate(text.splitlines(), start=1):
         stripped = raw.strip()
         if not stripped:
@@ -274,14 +282,14 @@ def read_measurements(path: str | os.PathLike, model: KinematicModel) -> Measure
                 if name not in expected:
                     raise MeasurementFileError(
                         f"{src}, line {lineno}, column {col}: unknown column {name!r}; "
-                        f"expected columns {expected} ({LEG_COLUMN!r} optional)"
+                        f"expected columns {expected} ({LEG_COLUMN!r} and {POSE_ID_COLUMN!r} optional)"
                     )
                 index[name] = col - 1
             missing = [c for c in required if c not in index]
             if missing:
                 raise MeasurementFileError(
                     f"{src}, line {lineno}: missing column(s) {missing}; expected columns {expected} "
-                    f"({LEG_COLUMN!r} optional)"
+                    f"({LEG_COLUMN!r} and {POSE_ID_COLUMN!r} optional)"
                 )
             continue
         if len(cells) != len(header):
@@ -317,12 +325,14 @@ def read_measurements(path: str | os.PathLike, model: KinematicModel) -> Measure
         joints.append([number(_joint_column(leg)) for leg in model.legs])
         legs.append(k)
         lines.append(lineno)
+        ids.append(cells[index[POSE_ID_COLUMN]] if POSE_ID_COLUMN in index else "")
     if header is None:
         raise MeasurementFileError(f"{src}: empty file: no header row (expected columns {expected})")
     if not poses:
         raise MeasurementFileError(f"{src}, line {header_line}: no data rows after the header")
     return Measurements(
-        np.array(poses, float), np.array(joints, float), np.array(legs, int), src, np.array(lines, int)
+        np.array(poses, float), np.array(joints, float), np.array(legs, int), src, np.array(lines, int),
+        np.array(ids, dtype=object) if POSE_ID_COLUMN in index else None,
     )
 
 

@@ -31,6 +31,11 @@ class Measurements:
         Where they come from (``"simulation"``, a file name), for messages.
     lines : ndarray of int, shape (N,), optional
         Line numbers in the source file, for messages.
+    pose_id : ndarray of str, shape (N,), optional
+        The commanded pose each row is a visit of (the optional ``pose_id`` column of a
+        measurement file): rows with the same non-empty label are repeated visits of one
+        commanded pose, as ISO 9283 accuracy and repeatability need; ``""`` for a row that is
+        no repeat.
     """
 
     poses: np.ndarray
@@ -38,6 +43,7 @@ class Measurements:
     leg: np.ndarray
     source: str = "memory"
     lines: np.ndarray | None = field(default=None)
+    pose_id: np.ndarray | None = field(default=None)
 
     def __post_init__(self):
         p = np.asarray(self.poses, float)
@@ -56,6 +62,11 @@ class Measurements:
         object.__setattr__(self, "poses", p)
         object.__setattr__(self, "joints", j)
         object.__setattr__(self, "leg", g)
+        if self.pose_id is not None:
+            ids = np.array([str(v) for v in np.asarray(self.pose_id, object).reshape(-1)], dtype=object)
+            if ids.shape != (p.shape[0],):
+                raise DataError(f"{self.source}: {ids.shape[0]} pose ids for {p.shape[0]} measured poses")
+            object.__setattr__(self, "pose_id", ids)
 
     def __len__(self) -> int:
         return self.poses.shape[0]
@@ -72,6 +83,7 @@ class Measurements:
         return Measurements(
             self.poses[rows], self.joints[rows], self.leg[rows], self.source,
             None if self.lines is None else self.lines[rows],
+            None if self.pose_id is None else self.pose_id[rows],
         )
 
     @staticmethod
@@ -80,12 +92,16 @@ class Measurements:
         if not parts:
             raise DataError("no measurements to join")
         lines = None if any(p.lines is None for p in parts) else np.concatenate([p.lines for p in parts])
+        ids = None
+        if any(p.pose_id is not None for p in parts):
+            ids = np.concatenate([p.pose_id if p.pose_id is not None else np.full(len(p), "", object) for p in parts])
         return Measurements(
             np.vstack([p.poses for p in parts]),
             np.vstack([p.joints for p in parts]),
             np.concatenate([p.leg for p in parts]),
             parts[0].source,
             lines,
+            ids,
         )
 
     def count(self, per_leg_reading: bool) -> int:

@@ -215,7 +215,7 @@ def predicted_error_map(model: KinematicModel, params: ParameterSet, cov, *, mar
 
 def evaluate_parameters(model: KinematicModel, params: ParameterSet, cov=None, *,
                         measurements: Measurements | None = None, margin: float | None = None,
-                        n: int = 500) -> dict[str, Any]:
+                        n: int = 500, repeat_tolerance: float | None = None) -> dict[str, Any]:
     """Evaluate calibrated parameters: predicted error over the workspace, held-out residuals.
 
     Parameters
@@ -229,16 +229,23 @@ def evaluate_parameters(model: KinematicModel, params: ParameterSet, cov=None, *
         Held-out measurements: their joint-space residuals ``q_hat - g(r_hat, params)`` are
         reported (every leg's reading at every pose), with the nominal model's for comparison.
     margin : float, optional
+        Conditioning margin of the evaluation workspace; default the plugin's.
     n : int
         About how many workspace grid points.
+    repeat_tolerance : float, optional
+        Joint-reading tolerance grouping held-out rows without ``pose_id`` into repeated visits
+        of one commanded pose (ISO 9283); see :func:`pmcal.held_out_accuracy`.
 
     Returns
     -------
     dict
         ``predicted`` (``rms``, ``max`` in m, ``points``) or None; ``held_out`` (``rms``,
-        ``max``, ``nominal_rms``, ``poses``, ``legs`` per leg) or None.
+        ``max``, ``nominal_rms``, ``poses``, ``legs`` per leg) or None; ``accuracy``, the pose
+        errors of the held-out measurements and their ISO 9283 AP and RP
+        (:func:`pmcal.held_out_accuracy`), or None.
     """
-    out: dict[str, Any] = {"mechanism": model.name, "units": "SI (m, rad)", "predicted": None, "held_out": None}
+    out: dict[str, Any] = {"mechanism": model.name, "units": "SI (m, rad)", "predicted": None, "held_out": None,
+                           "accuracy": None}
     if cov is not None:
         grid, err = predicted_error_map(model, params, cov, margin=margin, n=n)
         out["predicted"] = {"rms": float(np.sqrt(np.mean(err**2))), "max": float(err.max()),
@@ -270,5 +277,8 @@ def evaluate_parameters(model: KinematicModel, params: ParameterSet, cov=None, *
             "worst_line": None if measurements.lines is None else int(measurements.lines[worst[0]]),
             "legs": legs,
         }
+        from ._accuracy import held_out_accuracy
+
+        out["accuracy"] = held_out_accuracy(model, params, measurements, repeat_tolerance=repeat_tolerance)
     return out
 

@@ -6,6 +6,7 @@ import pmcal
 import pmcal.hookspecs
 
 PUBLIC = sorted([
+    'held_out_accuracy', 'iso9283', 'repeat_groups',
     'BoxWorkspace', 'COMMON', 'CRITERIA', 'CalibrationProtocol', 'CalibrationResult', 'ConvergenceError',
     'Coordinate', 'DataError', 'DesignCriterion', 'DesignResult', 'DesignScorer', 'DesignTask', 'DiscWorkspace',
     'DivideAndConquer', 'DuplicateMechanismError', 'ESTIMATORS', 'Estimator', 'EstimatorFit', 'GaussNewton',

@@ -73,13 +73,20 @@ def register(sub) -> None:
 
     p = sub.add_parser(
         "evaluate",
-        help="predicted positioning error (m) of calibrated parameters; residuals of held-out measurements",
+        help="predicted positioning error (m) of calibrated parameters; accuracy on held-out measurements",
         description="Evaluate a calibrated parameter file: the positioning error its covariance predicts "
-                    "over the usable workspace, and the joint-space residuals of held-out measurements. " + _UNITS,
+                    "over the usable workspace and, on held-out measurements, the joint-space residuals and "
+                    "the pose errors (the pose the model predicts from the measured joint readings against the "
+                    "measured pose: position in m, orientation as the rotation angle in rad; mean, RMS, max, p95), "
+                    "with ISO 9283 pose accuracy AP and repeatability RP of poses visited repeatedly (rows with "
+                    "the same pose_id, or joint readings within --repeat-tol). " + _UNITS,
     )
     add_mechanism_arguments(p, fix=False)
     p.add_argument("--params", required=True, metavar="CALIBRATED.json", help="parameter JSON file")
     p.add_argument("--measurements", metavar="HELD-OUT.csv", help="held-out measurement CSV (SI units)")
+    p.add_argument("--repeat-tol", type=float, default=None, metavar="S",
+                   help="without a pose_id column: rows whose joint readings agree within S (rad or m) are repeated "
+                        "visits of one commanded pose; default: only pose_id groups visits")
     p.add_argument("--margin", type=float, default=None, metavar="M",
                    help="conditioning margin of the evaluation workspace; default the plugin's")
     p.add_argument("--points", type=int, default=500, metavar="N", help="about N workspace grid points; default 500")
@@ -184,12 +191,31 @@ def _plot(directory: str, model, grid, err) -> str | None:
     return str(target)
 
 
+def format_accuracy(acc: dict) -> str:
+    """The held-out pose errors and the ISO 9283 table, as text (SI units)."""
+    lines = [f"pose error on held-out poses (predicted from the joint readings vs measured), {acc['poses']} poses:"]
+    for kind, unit in (("position", "m"), ("orientation", "rad")):
+        if kind in acc["calibrated"]:
+            for label in ("calibrated", "nominal"):
+                s = acc[label][kind]
+                lines.append(f"  {kind:11s} {label:10s} mean {s['mean']:.3g}  rms {s['rms']:.3g}  p95 {s['p95']:.3g}  "
+                             f"max {s['max']:.3g} {unit}")
+    iso = acc["iso9283"]
+    if iso["poses"]:
+        lines.append(f"ISO 9283, {len(iso['poses'])} poses visited repeatedly (grouped by {iso['grouping']}):")
+        for cal, nom in zip(iso["poses"], iso["nominal_poses"]):
+            lines.append(f"  pose {cal['pose_id']}: {cal['visits']} visits, AP {cal['AP']:.3g} m (nominal {nom['AP']:.3g} m), "
+                         f"RP {cal['RP']:.3g} m")
+    return "\n".join(lines)
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
     """Evaluate a calibrated parameter file."""
     model = build_model(args.mechanism)
     params, cov = read_parameters(args.params, model)
     meas = read_measurements(args.measurements, model) if args.measurements else None
-    doc = evaluate_parameters(model, params, cov, measurements=meas, margin=args.margin, n=args.points)
+    doc = evaluate_parameters(model, params, cov, measurements=meas, margin=args.margin, n=args.points,
+                              repeat_tolerance=args.repeat_tol)
     doc["params"] = args.params
     if args.plots:
         if cov is None:
@@ -212,6 +238,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
               f"max {held['max']:.3g} {held['unit']} (nominal model rms {held['nominal_rms']:.3g})")
         for leg in held["legs"]:
             print(f"  leg {leg['leg']}: rms {leg['rms']:.3g}, max {leg['max']:.3g} {leg['unit']}")
+        print(format_accuracy(doc["accuracy"]))
     for p in doc.get("plots", []):
         print(f"wrote {p}")
     return 0
