@@ -63,6 +63,8 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     ),
     ".plugin": ("hookimpl", "hookspec",),
     "._accuracy": ("held_out_accuracy", "iso9283", "repeat_groups", ),
+    "._export": ("EXPORTERS", "Exporter", "export_parameters", "get_exporter", "register_exporter", "convert_length", ),
+    "._report": ("write_report", ),
     "._studies": ("run_simulation",),
 }
 
@@ -97,6 +99,7 @@ if TYPE_CHECKING:  # pragma: no cover
         predicted_errors,
         prediction_matrix,
     )
+    from ._export import EXPORTERS, Exporter, convert_length, export_parameters, get_exporter, register_exporter
     from ._identify import (
         IdentifiabilityReport,
         IdentificationResult,
@@ -134,6 +137,7 @@ if TYPE_CHECKING:  # pragma: no cover
         get_registry,
         list_mechanisms,
     )
+    from ._report import write_report
     from ._simulation import VirtualMechanism, disturbed_parameters
     from ._strategies import (
         STRATEGIES,
@@ -300,6 +304,13 @@ __all__ = [
     "held_out_accuracy",
     "iso9283",
     "repeat_groups",
+    "EXPORTERS",
+    "Exporter",
+    "export_parameters",
+    "get_exporter",
+    "register_exporter",
+    "convert_length",
+    "write_report",
     # errors
     "PmcalError",
     "PluginError",

@@ -3,7 +3,7 @@
 Each extension point is a table (as SciPy keeps ``IMPLEMENTED_LOSSES``): a name maps to an
 object, :meth:`ExtensionTable.lookup` is the one place a name becomes that object, and a third
 party adds an entry with :meth:`ExtensionTable.register` or from an installed plugin's hooks
-(``pmcal_strategies``, ``pmcal_estimators``, ``pmcal_criteria``), which are collected the first
+(``pmcal_strategies``, ``pmcal_estimators``, ``pmcal_criteria``, ``pmcal_exporters``), which are collected the first
 time a name is not found among the built-in ones.
 """
 
@@ -17,7 +17,8 @@ __all__ = ["ExtensionTable", "load_extensions"]
 
 T = TypeVar("T")
 
-_HOOKS = {"strategy": "pmcal_strategies", "estimator": "pmcal_estimators", "criterion": "pmcal_criteria"}
+_HOOKS = {"strategy": "pmcal_strategies", "estimator": "pmcal_estimators", "criterion": "pmcal_criteria",
+          "export format": "pmcal_exporters"}
 _loaded = False
 
 
@@ -85,7 +86,7 @@ class ExtensionTable(dict, Generic[T]):
 
 
 def load_extensions() -> None:
-    """Register the strategies, estimators and criteria installed plugins provide (once)."""
+    """Register the strategies, estimators, criteria and export formats installed plugins provide (once)."""
     global _loaded
     if _loaded:
         return

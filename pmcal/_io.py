@@ -60,6 +60,13 @@ _RESERVED = ("format", "version", "mechanism", "plugin_version", "units", "legs"
 
 
 # -- helpers ---------------------------------------------------------------------------------
+def _ordinary_mode(path: str) -> None:
+    """Give a temporary file from :func:`tempfile.mkstemp` (mode 0600) an ordinary file's mode (0666 & ~umask)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(path, 0o666 & ~umask)
+
+
 def _atomic_write(path: str | os.PathLike, text: str, error: type[PmcalError]) -> None:
     """Write ``text`` to ``path`` atomically (temporary file + :func:`os.replace`)."""
     path = Path(path)
@@ -71,6 +78,7 @@ def _atomic_write(path: str | os.PathLike, text: str, error: type[PmcalError]) -
             fh.write(text)
             fh.flush()
             os.fsync(fh.fileno())
+        _ordinary_mode(tmp)
         os.replace(tmp, path)
         tmp = None
     except OSError as exc:

@@ -251,11 +251,12 @@ class Registry:
         Each plugin's contribution is checked as it is added; a broken one is reported like a
         broken plugin (or raises in strict mode) and the others are kept.
         """
-        from . import _design, _estimators, _strategies
+        from . import _design, _estimators, _export, _strategies
 
         hooks = (("pmcal_strategies", lambda: _strategies.register_strategy),
                  ("pmcal_estimators", lambda: _estimators.register_estimator),
-                 ("pmcal_criteria", lambda: _design.register_criterion))
+                 ("pmcal_criteria", lambda: _design.register_criterion),
+                 ("pmcal_exporters", lambda: _export.register_exporter))
         for hook, registrar in hooks:
             for impl in getattr(self.manager.hook, hook).get_hookimpls():
                 register = registrar()

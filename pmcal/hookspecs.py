@@ -10,6 +10,7 @@ from .plugin import hookspec
 if TYPE_CHECKING:  # pragma: no cover - the records are imported only to annotate the hooks
     from ._design import DesignCriterion
     from ._estimators import Estimator
+    from ._export import Exporter
     from ._strategies import Strategy
     from ._types import MechanismSpec
 
@@ -71,4 +72,25 @@ def pmcal_criteria() -> Sequence[DesignCriterion]:
     sequence of DesignCriterion
         Instances of :class:`pmcal.DesignCriterion` subclasses, each with a unique ``name``
         (``--criterion``); a criterion needs only ``value(M, W)``, larger being better.
+    """
+
+
+@hookspec
+def pmcal_exporters() -> Sequence[Exporter]:
+    """Return export formats this plugin adds to :data:`pmcal.EXPORTERS` (``pmcal export --format``).
+
+    Returns
+    -------
+    sequence of Exporter
+        Instances of :class:`pmcal.Exporter` subclasses, each with a unique ``name``. An
+        exporter implements ``render(model, params, std, *, units, header)``, returning the
+        text of the file: ``params`` are the calibrated parameters and ``std`` their standard
+        errors (SI units, or None), ``units`` the length unit asked for (``"m"``, ``"mm"``,
+        ``"inch"``; :func:`pmcal.convert_length` converts), ``header`` the comment lines
+        (what the file is and its provenance) to write first in the format's comment syntax.
+        It may implement ``check(model)`` to refuse, with a :class:`pmcal.DataError`, a
+        mechanism its format cannot describe. pmcal writes the text atomically. Formats are
+        collected the first time a name is not found among the built-in ones (``yaml``,
+        ``csv``); one whose name is taken, or that is not an Exporter, is reported as a
+        broken plugin.
     """

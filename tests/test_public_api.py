@@ -6,6 +6,8 @@ import pmcal
 import pmcal.hookspecs
 
 PUBLIC = sorted([
+    'write_report',
+    'EXPORTERS', 'Exporter', 'export_parameters', 'get_exporter', 'register_exporter', 'convert_length',
     'held_out_accuracy', 'iso9283', 'repeat_groups',
     'BoxWorkspace', 'COMMON', 'CRITERIA', 'CalibrationProtocol', 'CalibrationResult', 'ConvergenceError',
     'Coordinate', 'DataError', 'DesignCriterion', 'DesignResult', 'DesignScorer', 'DesignTask', 'DiscWorkspace',
@@ -44,7 +46,7 @@ def test_every_public_callable_is_documented():
 
 def test_every_hook_is_documented():
     hooks = [n for n in dir(pmcal.hookspecs) if n.startswith("pmcal_")]
-    assert hooks == ["pmcal_criteria", "pmcal_estimators", "pmcal_mechanisms", "pmcal_strategies"]
+    assert hooks == ["pmcal_criteria", "pmcal_estimators", "pmcal_exporters", "pmcal_mechanisms", "pmcal_strategies"]
     for n in hooks:
         doc = getattr(pmcal.hookspecs, n).__doc__
         assert doc and "Returns" in doc

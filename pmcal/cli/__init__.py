@@ -23,9 +23,9 @@ _DESCRIPTION = (
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every registered subcommand."""
-    from . import _bench, _files, _info, _simulate
+    from . import _bench, _export, _files, _info, _report, _simulate
 
-    modules = [_info, _simulate, _files, _bench]
+    modules = [_info, _simulate, _files, _report, _export, _bench]
     parser = argparse.ArgumentParser(prog="pmcal", description=_DESCRIPTION)
     parser.add_argument("--version", action="version", version=f"pmcal {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")

@@ -9,9 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -160,34 +158,15 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
 
 def _plot(directory: str, model, grid, err) -> str | None:
-    try:
-        import matplotlib
+    import importlib.util
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
+    if importlib.util.find_spec("matplotlib") is None:
         print("pmcal evaluate: notice: matplotlib is not installed; skipping --plots", file=sys.stderr)
         return None
-    out = Path(directory)
-    out.mkdir(parents=True, exist_ok=True)
-    fig, ax = plt.subplots(figsize=(6, 5))
-    cols = [i for i, c in enumerate(model.spec.pose) if c.unit == "m"][:2]
-    sc = ax.scatter(grid[:, cols[0]], grid[:, cols[1]], c=err * 1e3, s=12, cmap="viridis")
-    fig.colorbar(sc, ax=ax, label="expected RMS positioning error (mm)")
-    ax.set_xlabel(f"{model.pose_names[cols[0]]} (m)")
-    ax.set_ylabel(f"{model.pose_names[cols[1]]} (m)")
-    ax.set_aspect("equal")
-    ax.set_title(f"{model.name}: expected error over the usable workspace")
-    target = out / "expected_error.png"
-    fd, tmp = tempfile.mkstemp(prefix=".expected_error.", suffix=".png", dir=out)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=120)
-        os.replace(tmp, target)
-    finally:
-        plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    from ..plots import plot_predicted_error_map
+
+    target = Path(directory) / "expected_error.png"
+    plot_predicted_error_map(model, grid, err, target, title=f"{model.name}: expected error over the usable workspace")
     return str(target)
 
 

@@ -240,10 +240,12 @@ def _plots(model: KinematicModel, results: dict[str, CalibrationResult], out: Pa
     from .. import plots
 
     out.mkdir(parents=True, exist_ok=True)
-    paths = [plots.plot_parameter_errors(results, out / "parameter_errors.png")]
+    paths = [out / "parameter_errors.png"]
+    plots.plot_parameter_errors(results, paths[0])
     for name, res in results.items():
         if res.real is not None:
-            paths.append(plots.plot_error_map(model, res, out / f"error_map_{name}.png"))
+            paths.append(out / f"error_map_{name}.png")
+            plots.plot_error_map(model, res, paths[-1])
     return [str(p) for p in paths]
 
 

@@ -91,6 +91,7 @@ from pmcal import (
     Parameter,
 )
 
+from ._linuxcnc import LinuxCNCExporter
 from ._rotation import rotation
 from ._workspace import GoughWorkspace
 
@@ -100,6 +101,7 @@ __all__ = [
     "SPEC",
     "make_spec",
     "GoughWorkspace",
+    "LinuxCNCExporter",
     "rotation",
     "workspace",
     "HOME",
@@ -324,9 +326,17 @@ def make_spec(gain: bool = False) -> MechanismSpec:
 
 
 SPEC = make_spec()
+#: The ``linuxcnc`` exporter (one instance, so registering it twice is no conflict).
+LINUXCNC = LinuxCNCExporter()
 
 
 @pmcal.hookimpl
 def pmcal_mechanisms() -> list[MechanismSpec]:
     """The Gough-Stewart platform (without encoder gains)."""
     return [SPEC]
+
+
+@pmcal.hookimpl
+def pmcal_exporters() -> list[pmcal.Exporter]:
+    """The ``linuxcnc`` export format (LinuxCNC genhexkins HAL settings)."""
+    return [LINUXCNC]
