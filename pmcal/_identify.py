@@ -206,6 +206,16 @@ class IdentificationResult:
     fixed: tuple[str, ...] = ()
     whitened: np.ndarray = field(repr=False, default_factory=lambda: np.empty((0, 0)))
 
+    def __repr__(self) -> str:
+        from ._display import identification_repr
+
+        return identification_repr(self)
+
+    def _repr_html_(self) -> str:
+        from ._display import identification_html
+
+        return identification_html(self)
+
     def leg_values(self, i: int) -> np.ndarray:
         """Identified parameters of the ``i``-th identified leg."""
         n = len(self.x) // len(self.legs)

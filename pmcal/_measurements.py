@@ -104,6 +104,42 @@ class Measurements:
             ids,
         )
 
+    def to_dataframe(self, model):
+        """The measurements as a pandas DataFrame, with the columns of a measurement file.
+
+        Parameters
+        ----------
+        model : KinematicModel
+            Names the columns (``leg``, the pose coordinates, ``q<leg>``; ``pose_id`` and
+            ``line`` when known).
+
+        Returns
+        -------
+        pandas.DataFrame
+        """
+        from ._frames import measurements_to_frame
+
+        return measurements_to_frame(self, model)
+
+    @classmethod
+    def from_dataframe(cls, frame, model, source: str = "DataFrame") -> Measurements:
+        """Measurements from a DataFrame whose columns are named as in a measurement file.
+
+        Parameters
+        ----------
+        frame : pandas.DataFrame
+        model : KinematicModel
+        source : str
+            Names the data in messages.
+
+        Returns
+        -------
+        Measurements
+        """
+        from ._frames import measurements_from_frame
+
+        return measurements_from_frame(frame, model, source)
+
     def count(self, per_leg_reading: bool) -> int:
         """How many numbers were measured: pose coordinates plus joint readings used.
 

@@ -172,6 +172,16 @@ class KinematicModel:
         other._workspaces = {}
         return other
 
+    def __repr__(self) -> str:
+        from ._display import model_repr
+
+        return model_repr(self)
+
+    def _repr_html_(self) -> str:
+        from ._display import model_html
+
+        return model_html(self)
+
     @property
     def free(self) -> np.ndarray:
         """Boolean mask ``(n_params,)`` of the parameters identified (not :attr:`fixed`)."""

@@ -98,6 +98,16 @@ class MonteCarloResult:
     settings: dict = field(default_factory=dict)
     fixed: tuple[str, ...] = ()
 
+    def __repr__(self) -> str:
+        from ._display import monte_carlo_repr
+
+        return monte_carlo_repr(self)
+
+    def _repr_html_(self) -> str:
+        from ._display import monte_carlo_html
+
+        return monte_carlo_html(self)
+
     def to_dict(self) -> dict:
         """JSON-ready summary."""
         out: dict[str, Any] = {"mechanism": self.mechanism, "trials": self.trials, "seed": self.seed,

@@ -108,3 +108,43 @@ class ParameterSet:
 
     def __repr__(self) -> str:
         return f"ParameterSet(legs={list(self.legs)}, names={list(self.names)})"
+
+    def to_dataframe(self):
+        """The values as a pandas DataFrame: index ``leg`` (the leg names), one column per parameter.
+
+        Returns
+        -------
+        pandas.DataFrame
+
+        Raises
+        ------
+        DataError
+            When pandas is not installed.
+        """
+        from ._frames import parameters_to_frame
+
+        return parameters_to_frame(self)
+
+    @classmethod
+    def from_dataframe(cls, frame, names=None, legs=None) -> ParameterSet:
+        """A parameter set from a DataFrame with one row per leg (the index, or a ``leg`` column).
+
+        Parameters
+        ----------
+        frame : pandas.DataFrame
+        names, legs : sequence of str, optional
+            The columns and rows to take, in order (e.g. ``model.parameter_names`` and
+            ``model.legs``); default all, in the frame's order.
+
+        Returns
+        -------
+        ParameterSet
+        """
+        from ._frames import parameters_from_frame
+
+        return parameters_from_frame(frame, names, legs)
+
+    def _repr_html_(self) -> str:
+        from ._display import parameters_html
+
+        return parameters_html(self, caption=repr(self))

@@ -229,6 +229,16 @@ class CalibrationResult:
         """Whether every identification converged."""
         return all(lo.identification.success for lo in self.legs)
 
+    def __repr__(self) -> str:
+        from ._display import calibration_repr
+
+        return calibration_repr(self)
+
+    def _repr_html_(self) -> str:
+        from ._display import calibration_html
+
+        return calibration_html(self)
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (SI units); outliers are given by file line."""
         legs = []

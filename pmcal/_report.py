@@ -28,7 +28,6 @@ calibration data; ``held_out`` files are always held out.
 from __future__ import annotations
 
 import base64
-import html
 import io
 import json
 import logging
@@ -39,6 +38,9 @@ from typing import Any
 
 import numpy as np
 
+from ._display import escape as _e
+from ._display import fmt as _num
+from ._display import table as _table
 from ._io import _atomic_write, read_measurements, read_parameters
 from ._measurements import Measurements
 from ._model import KinematicModel
@@ -106,35 +108,7 @@ def parameter_file_std(doc: Mapping[str, Any], model: KinematicModel) -> np.ndar
     return np.array(rows, float)
 
 
-# -- small HTML helpers ---------------------------------------------------------------------------
-def _e(value: Any) -> str:
-    return html.escape(str(value), quote=True)
-
-
-def _num(v: Any, digits: int = 4) -> str:
-    if v is None:
-        return "—"
-    if isinstance(v, (bool, np.bool_)):
-        return "yes" if v else "no"
-    if isinstance(v, (int, np.integer)):
-        return str(int(v))
-    v = float(v)
-    if not np.isfinite(v):
-        return _e(v)
-    return f"{v:.{digits}g}"
-
-
-def _table(header: Sequence[str], rows: Sequence[Sequence[Any]], text_columns: Sequence[int] = (0,)) -> str:
-    def cell(tag: str, i: int, v: Any) -> str:
-        cls = ' class="text"' if i in text_columns else ""
-        return f"<{tag}{cls}>{v}</{tag}>"
-
-    head = "".join(cell("th", i, _e(h)) for i, h in enumerate(header))
-    body = "".join("<tr>" + "".join(cell("td", i, v) for i, v in enumerate(r)) + "</tr>" for r in rows)
-    thead = f"<thead><tr>{head}</tr></thead>" if any(header) else ""
-    return f"<table>{thead}<tbody>{body}</tbody></table>"
-
-
+# -- figures ------------------------------------------------------------------------------------
 #: Widest figure (pixels): the page's column is 1100 px, so figures are shown at their own size.
 _MAX_WIDTH = 1000
 

@@ -8,6 +8,7 @@ printed as one plain line naming what is wrong, with exit status 2.
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 from collections.abc import Sequence
 
@@ -28,6 +29,8 @@ def build_parser() -> argparse.ArgumentParser:
     modules = [_info, _simulate, _files, _report, _export, _bench]
     parser = argparse.ArgumentParser(prog="pmcal", description=_DESCRIPTION)
     parser.add_argument("--version", action="version", version=f"pmcal {_version()}")
+    parser.add_argument("-v", "--verbose", action="count", default=0,
+                        help="log what pmcal does on standard error (-v: steps, -vv: details)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for module in modules:
         module.register(sub)
@@ -40,12 +43,35 @@ def _version() -> str:
     return pmcal.__version__
 
 
+class _StderrHandler(logging.StreamHandler):
+    """Writes to the ``sys.stderr`` of the moment (so a redirected stderr is honoured)."""
+
+    @property
+    def stream(self):
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value) -> None:
+        pass
+
+
+def _configure_logging(verbosity: int) -> None:
+    """Show pmcal's log records on standard error: warnings always, more with ``-v``."""
+    logger = logging.getLogger("pmcal")
+    logger.setLevel(logging.WARNING if not verbosity else logging.INFO if verbosity == 1 else logging.DEBUG)
+    if not any(isinstance(h, _StderrHandler) for h in logger.handlers):
+        handler = _StderrHandler()
+        handler.setFormatter(logging.Formatter("pmcal: %(levelname)s: %(message)s"))
+        logger.addHandler(handler)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
     args.argv = ["pmcal", *argv]  # the command line, for the provenance of the files written
+    _configure_logging(args.verbose)
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
