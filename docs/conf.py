@@ -26,6 +26,7 @@ release = version = pmcal.__version__
 extensions = [
     "sphinx.ext.autodoc",
     "sphinx.ext.autosummary",
+    "sphinx.ext.intersphinx",
     "sphinx.ext.mathjax",
     "numpydoc",
     "sphinx_gallery.gen_gallery",
@@ -33,20 +34,91 @@ extensions = [
 
 exclude_patterns = ["_build", "README.md", "plugin_example/*.toml", "**/README.txt", "generated_cli"]
 templates_path = ["_templates"]
-html_theme = "alabaster"
-html_static_path = []
-html_theme_options = {"description": "Kinematic calibration of symmetric parallel mechanisms, leg by leg"}
+# furo, a maintained theme; _static/pmcal.css widens the content column on wide screens so the
+# examples' code lines fit.
+html_theme = "furo"
+html_title = f"pmcal {release}"
+html_static_path = ["_static"]
+html_css_files = ["pmcal.css"]
+html_theme_options = {"navigation_with_keys": True}
 
 autosummary_generate = True
 autodoc_member_order = "bysource"
 autodoc_typehints = "none"
 numpydoc_show_class_members = False
 numpydoc_class_members_toctree = False
-numpydoc_validation_checks: set[str] = set()
+# numpydoc validation: every check except the ones that ask for more prose than a reference needs
+# (examples, "See Also", extended summaries, a description of every parameter and return value,
+# a type for every parameter) and two pmcal does otherwise on purpose (summaries say what a thing
+# is, "The model's ...", rather than starting with a verb; closing quotes after a blank line).
+# PR01 (every parameter documented) is left out because the dataclasses document their fields as
+# Attributes. The build fails on any other finding.
+numpydoc_validation_checks = {"all", "EX01", "SA01", "ES01", "PR01", "PR04", "PR07", "RT03", "GL02", "SS05"}
+# Not validated yet: the modules other branches are reworking in parallel (the kinematic model,
+# the workspaces, the orchestrator, the simulation, identification), whose Returns sections come
+# with those branches; dunder methods; class attributes documented by a comment.
+numpydoc_validation_exclude = {
+    r"^pmcal\.KinematicModel\.",
+    r"^pmcal\.(BoxWorkspace|DiscWorkspace|Workspace|WorkspaceContext)\.",
+    r"^pmcal\.(inscribed_radius|maximal_inscribed_disc|disturbed_parameters)$",
+    r"^pmcal\.(CalibrationProtocol|VirtualMechanism|LegIdentifier|SerialExecutor)\.",
+    r"^pmcal\.(CalibrationResult|IdentificationResult|IdentifiabilityReport|MonteCarloResult)\.",
+    r"\.__\w+__$",
+    r"\.pooled_variant$",
+}
 numpydoc_xref_param_type = False
 
 nitpicky = False
 suppress_warnings = ["config.cache"]
+
+# -- intersphinx -----------------------------------------------------------------------------
+# Each project's inventory is fetched online first; offline (this machine reaches package
+# registries only) the local copy below is used instead, which Sphinx reports as information,
+# not a warning, so -W builds pass either way. python, scipy and sympy: the objects.inv of
+# Debian's documentation packages (python3.11-doc, python-scipy-doc 1.10.1, python-sympy-doc
+# 1.11.1), shipped in _intersphinx/. numpy and matplotlib have no such package: their fallback
+# inventories are written at build time from the short list below (the objects the docs cite).
+INTERSPHINX = HERE / "_intersphinx"
+_FALLBACK_OBJECTS = {
+    "numpy": ("NumPy", [
+        ("numpy.ndarray", "py:class", "reference/generated/numpy.ndarray.html#numpy.ndarray"),
+        ("numpy.random.Generator", "py:class", "reference/random/generator.html#numpy.random.Generator"),
+        ("numpy.random.SeedSequence", "py:class",
+         "reference/random/bit_generators/generated/numpy.random.SeedSequence.html#numpy.random.SeedSequence"),
+        ("numpy.random.default_rng", "py:function", "reference/random/generator.html#numpy.random.default_rng"),
+        ("numpy.percentile", "py:function", "reference/generated/numpy.percentile.html#numpy.percentile"),
+    ]),
+    "matplotlib": ("Matplotlib", [
+        ("matplotlib.axes.Axes", "py:class", "api/_as_gen/matplotlib.axes.Axes.html#matplotlib.axes.Axes"),
+        ("matplotlib.figure.Figure", "py:class", "api/_as_gen/matplotlib.figure.Figure.html#matplotlib.figure.Figure"),
+        ("matplotlib.pyplot.subplots", "py:function",
+         "api/_as_gen/matplotlib.pyplot.subplots.html#matplotlib.pyplot.subplots"),
+    ]),
+}
+
+
+def _write_fallback_inventory(name: str) -> str:
+    """A small Sphinx v2 inventory of the objects the docs cite (used only when offline)."""
+    import zlib
+
+    project, objects = _FALLBACK_OBJECTS[name]
+    target = HERE / "_build" / "intersphinx" / f"{name}.inv"
+    target.parent.mkdir(parents=True, exist_ok=True)
+    body = "".join(f"{obj} {role} 1 {uri} -\n" for obj, role, uri in objects).encode()
+    head = (f"# Sphinx inventory version 2\n# Project: {project}\n# Version: fallback\n"
+            "# The remainder of this file is compressed using zlib.\n").encode()
+    target.write_bytes(head + zlib.compress(body))
+    return str(target)
+
+
+intersphinx_mapping = {
+    "python": ("https://docs.python.org/3/", (None, str(INTERSPHINX / "python.inv"))),
+    "numpy": ("https://numpy.org/doc/stable/", (None, _write_fallback_inventory("numpy"))),
+    "scipy": ("https://docs.scipy.org/doc/scipy/", (None, str(INTERSPHINX / "scipy.inv"))),
+    "sympy": ("https://docs.sympy.org/latest/", (None, str(INTERSPHINX / "sympy.inv"))),
+    "matplotlib": ("https://matplotlib.org/stable/", (None, _write_fallback_inventory("matplotlib"))),
+}
+intersphinx_timeout = 5
 
 # -- the gallery -----------------------------------------------------------------------------
 # Quick mode skips the heaviest examples: the Monte Carlo study and the 6-leg Gough platform.
@@ -66,6 +138,10 @@ sphinx_gallery_conf = {
     "image_scrapers": ("matplotlib",),
     "reset_modules": ("matplotlib",),
     "capture_repr": (),
+    # "Examples using this" on the API pages (the autosummary templates add a minigallery)
+    "backreferences_dir": "generated/backreferences",
+    "doc_module": ("pmcal",),
+    "inspect_global_variables": False,
 }
 
 

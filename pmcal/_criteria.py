@@ -560,6 +560,11 @@ class DesignCriterion(ABC):
         """The figure reported in ``DesignResult.value`` (and ``history``) for a criterion value.
 
         The default reports the criterion value itself.
+
+        Returns
+        -------
+        float
+            The criterion's value at the design's information matrix (larger is better).
         """
         return value
 
@@ -607,10 +612,24 @@ class SpectralCriterion(DesignCriterion):
         numpy.ndarray, shape (K,)
         """
 
-    def value(self, M: np.ndarray, W: np.ndarray | None = None) -> float:  # noqa: D102
+    def value(self, M: np.ndarray, W: np.ndarray | None = None) -> float:
+        """The criterion of one information matrix, from its eigenvalues.
+
+        Returns
+        -------
+        float
+            Larger is better; ``-inf`` for a singular matrix.
+        """
         return float(self.values(_square(M)[None], W)[0])
 
-    def values(self, Ms: np.ndarray, W: np.ndarray | None = None) -> np.ndarray:  # noqa: D102
+    def values(self, Ms: np.ndarray, W: np.ndarray | None = None) -> np.ndarray:
+        """The criterion of each matrix of a stack, from batched eigenvalues.
+
+        Returns
+        -------
+        ndarray
+            One value per matrix.
+        """
         lam = np.linalg.eigvalsh(Ms)
         out = np.full(lam.shape[0], -np.inf)
         ok = _regular(lam)
@@ -871,6 +890,11 @@ def get_criterion(criterion: str | DesignCriterion) -> DesignCriterion:
 
 def register_criterion(criterion: DesignCriterion) -> DesignCriterion:
     """Add a :class:`DesignCriterion` instance to :data:`CRITERIA` (``CRITERIA.register``).
+
+    Returns
+    -------
+    DesignCriterion
+        The criterion registered.
 
     Raises
     ------

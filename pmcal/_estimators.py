@@ -116,7 +116,13 @@ class Estimator(ABC):
         return f"{type(self).__name__}(weighted={self.weighted}, max_iter={self.max_iter}, xtol={self.xtol:g})"
 
     def options(self) -> dict[str, Any]:
-        """JSON-ready settings (for result documents)."""
+        """JSON-ready settings (for result documents).
+
+        Returns
+        -------
+        dict
+            The estimator's settings, JSON-ready.
+        """
         return {"method": self.name, "weighted": self.weighted, "max_iter": self.max_iter, "xtol": self.xtol}
 
     @abstractmethod
@@ -151,7 +157,13 @@ class GaussNewton(Estimator):
     description = "Gauss-Newton (the paper's Eq. 14), steps by QR least squares"
 
     def fit(self, problem: LeastSquaresProblem, z0: np.ndarray) -> EstimatorFit:
-        """Iterate ``z += lstsq(A, b)`` until the step is below ``xtol`` (each problem on its own)."""
+        """Iterate ``z += lstsq(A, b)`` until the step is below ``xtol`` (each problem on its own).
+
+        Returns
+        -------
+        EstimatorFit
+            The estimates of every problem of the batch, with their iterations and status.
+        """
         z = np.array(z0, dtype=float)
         T = z.shape[0]
         active = np.ones(T, bool)
@@ -206,7 +218,13 @@ class LevenbergMarquardt(Estimator):
     initial_damping: ClassVar[float] = 1e-3
 
     def fit(self, problem: LeastSquaresProblem, z0: np.ndarray) -> EstimatorFit:
-        """Damped Gauss-Newton steps, accepted when they lower the cost (each problem on its own)."""
+        """Damped Gauss-Newton steps, accepted when they lower the cost (each problem on its own).
+
+        Returns
+        -------
+        EstimatorFit
+            The estimates of every problem of the batch, with their iterations and status.
+        """
         z = np.array(z0, dtype=float)
         T, p = z.shape
         b, A, valid = problem.linearize(z, self.weighted)
@@ -273,6 +291,11 @@ ESTIMATORS.register(LevenbergMarquardt)
 def register_estimator(cls: type[Estimator]) -> type[Estimator]:
     """Add an :class:`Estimator` subclass to :data:`ESTIMATORS` (usable as a class decorator).
 
+    Returns
+    -------
+    type
+        The estimator class registered.
+
     Raises
     ------
     DataError
@@ -291,6 +314,11 @@ def get_estimator(method: str | Estimator, **options: Any) -> Estimator:
         already configured estimator, returned as is.
     **options
         Constructor arguments (``weighted``, ``max_iter``, ``xtol``) for a name.
+
+    Returns
+    -------
+    Estimator
+        A configured estimator.
 
     Raises
     ------

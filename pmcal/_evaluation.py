@@ -135,6 +135,11 @@ def error_sensitivity(model: KinematicModel, params: ParameterSet, poses) -> np.
 
     To first order, commanding with parameters off by ``dphi`` moves the real end effector by
     ``G^-1 C dphi`` (``G`` the stacked ``dq/dr``, ``C`` the block-diagonal ``dq/dphi``).
+
+    Returns
+    -------
+    ndarray, shape (N, m, n_legs * n_params)
+        The sensitivity of the reached pose to each parameter, at each pose.
     """
     poses = np.asarray(poses, float)
     q = model.inverse(poses, params)
@@ -151,6 +156,11 @@ def prediction_matrix(model: KinematicModel, params: ParameterSet, poses, leg: i
 
     ``trace(W cov)`` is the mean squared positioning error a parameter covariance ``cov``
     predicts over those poses: the I-optimality criterion. With ``leg``, the block of that leg.
+
+    Returns
+    -------
+    ndarray, shape (P, P)
+        ``W``, with ``P = n_legs * n_params`` (or ``n_params`` for one leg).
     """
     M = error_sensitivity(model, params, poses)[:, position_columns(model), :]
     if leg is not None:
@@ -163,6 +173,11 @@ def predicted_errors(model: KinematicModel, params: ParameterSet, cov: np.ndarra
     """Expected RMS positioning error (m) at each pose for a parameter covariance ``cov``.
 
     ``cov`` has shape ``(n_legs * n_params,)*2``, legs in order.
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        The expected RMS positioning error at each pose (m).
     """
     M = error_sensitivity(model, params, poses)[:, position_columns(model), :]
     return np.sqrt(np.einsum("nmp,pq,nmq->n", M, cov, M))

@@ -100,6 +100,11 @@ def identifiability(C: np.ndarray, names: Sequence[str], *, cond_limit: float = 
         Parameter names, for the report.
     cond_limit : float
         Condition number above which the problem counts as nearly rank deficient.
+
+    Returns
+    -------
+    IdentifiabilityReport
+        Rank, condition, singular values and the weak directions, named.
     """
     C = np.asarray(C, float)
     n = C.shape[1]

@@ -115,7 +115,13 @@ def _joint_column(leg: str) -> str:
 
 
 def measurement_columns(model: KinematicModel) -> list[str]:
-    """The columns of a measurement or plan file: ``leg``, the pose coordinates, ``q<leg>``."""
+    """The columns of a measurement or plan file: ``leg``, the pose coordinates, ``q<leg>``.
+
+    Returns
+    -------
+    list of str
+        The column names, in the order files are written.
+    """
     return [LEG_COLUMN, *model.pose_names, *(_joint_column(leg) for leg in model.legs)]
 
 

@@ -72,13 +72,25 @@ class Measurements:
         return self.poses.shape[0]
 
     def rows_for(self, leg: int, pooled: bool = False) -> np.ndarray:
-        """Indices of the rows leg ``leg`` uses: its own and the common ones, or all if pooled."""
+        """Indices of the rows leg ``leg`` uses: its own and the common ones, or all if pooled.
+
+        Returns
+        -------
+        ndarray of int
+            Row indices, in order.
+        """
         if pooled:
             return np.arange(len(self))
         return np.flatnonzero((self.leg == leg) | (self.leg == COMMON))
 
     def subset(self, rows) -> Measurements:
-        """The measurements at the given rows."""
+        """The measurements at the given rows.
+
+        Returns
+        -------
+        Measurements
+            A new set with those rows (source, lines and pose ids kept).
+        """
         rows = np.asarray(rows, int)
         return Measurements(
             self.poses[rows], self.joints[rows], self.leg[rows], self.source,
@@ -88,7 +100,13 @@ class Measurements:
 
     @staticmethod
     def concatenate(parts: list[Measurements]) -> Measurements:
-        """Join several measurement sets (same mechanism)."""
+        """Join several measurement sets (same mechanism).
+
+        Returns
+        -------
+        Measurements
+            The rows of every part, in order.
+        """
         if not parts:
             raise DataError("no measurements to join")
         lines = None if any(p.lines is None for p in parts) else np.concatenate([p.lines for p in parts])
@@ -148,6 +166,11 @@ class Measurements:
         per_leg_reading : bool
             True when a leg's own pose counts one joint reading (divide and conquer without
             pooling); False when every joint reading counts.
+
+        Returns
+        -------
+        int
+            The number of measured values used.
         """
         m = self.poses.shape[1]
         n_legs = self.joints.shape[1]

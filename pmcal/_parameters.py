@@ -69,7 +69,13 @@ class ParameterSet:
         return self._values
 
     def leg_index(self, leg: int | str) -> int:
-        """Position of a leg given by index or name."""
+        """Position of a leg given by index or name.
+
+        Returns
+        -------
+        int
+            The leg's position in ``legs``.
+        """
         if isinstance(leg, str):
             if leg not in self.legs:
                 raise DataError(f"unknown leg {leg!r}; legs are {list(self.legs)}")
@@ -79,17 +85,35 @@ class ParameterSet:
         return int(leg)
 
     def leg(self, leg: int | str) -> np.ndarray:
-        """The parameter vector of one leg (read-only)."""
+        """The parameter vector of one leg (read-only).
+
+        Returns
+        -------
+        ndarray, shape (n_params,)
+            A read-only view.
+        """
         return self._values[self.leg_index(leg)]
 
     def with_leg(self, leg: int | str, values) -> ParameterSet:
-        """A new set with one leg's values replaced."""
+        """A new set with one leg's values replaced.
+
+        Returns
+        -------
+        ParameterSet
+            The new set; this one is unchanged.
+        """
         arr = self._values.copy()
         arr[self.leg_index(leg)] = np.asarray(values, dtype=float)
         return ParameterSet(self.legs, self.names, arr)
 
     def as_dict(self) -> dict[str, dict[str, float]]:
-        """``{leg: {parameter: value}}``."""
+        """``{leg: {parameter: value}}``.
+
+        Returns
+        -------
+        dict
+            A new nested dict of floats.
+        """
         return {leg: dict(zip(self.names, map(float, row))) for leg, row in zip(self.legs, self._values)}
 
     def __sub__(self, other: ParameterSet) -> np.ndarray:

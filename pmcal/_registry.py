@@ -213,11 +213,22 @@ class Registry:
                 "disabled until all but one are uninstalled or blocked (PMCAL_BLOCK_PLUGINS)")
 
     def names(self) -> list[str]:
-        """Names of the registered mechanisms, sorted."""
+        """Names of the registered mechanisms, sorted.
+
+        Returns
+        -------
+        list of str
+            The registered mechanism names, sorted.
+        """
         return list(self._collect())
 
     def spec(self, name: str) -> MechanismSpec:
         """The specification of a registered mechanism.
+
+        Returns
+        -------
+        MechanismSpec
+            The validated specification.
 
         Raises
         ------
@@ -240,7 +251,13 @@ class Registry:
         return specs[name][0]
 
     def provider(self, name: str) -> PluginInfo:
-        """Which plugin provides a mechanism."""
+        """Which plugin provides a mechanism.
+
+        Returns
+        -------
+        PluginInfo
+            The plugin's entry-point name, distribution and version.
+        """
         self.spec(name)
         return self._collect()[name][1]
 
@@ -275,12 +292,24 @@ def get_registry() -> Registry:
 
 
 def get_mechanism(name: str) -> MechanismSpec:
-    """The specification of a registered mechanism, by name."""
+    """The specification of a registered mechanism, by name.
+
+    Returns
+    -------
+    MechanismSpec
+        The registered specification.
+    """
     return get_registry().spec(name)
 
 
 def list_mechanisms() -> list[tuple[str, PluginInfo]]:
-    """Registered mechanisms with their providers, sorted by name."""
+    """Registered mechanisms with their providers, sorted by name.
+
+    Returns
+    -------
+    list of str
+        The registered mechanism names, sorted.
+    """
     reg = get_registry()
     return [(n, reg.provider(n)) for n in reg.names()]
 

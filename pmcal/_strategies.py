@@ -142,11 +142,23 @@ class Strategy(ABC):
         """The identification problems for ``measurements``, in the order the model is updated."""
 
     def subproblem_names(self, model: KinematicModel) -> list[str]:
-        """Names of the identification problems (the graph's ``identify:<name>`` nodes)."""
+        """Names of the identification problems (the graph's ``identify:<name>`` nodes).
+
+        Returns
+        -------
+        list of str
+            In the order the model is updated.
+        """
         return [t.name for t in self.design_tasks(model, model.n_params)]
 
     def inputs(self, model: KinematicModel, subproblem: str) -> list[str]:
-        """The design tasks whose measurements an identification problem needs."""
+        """The design tasks whose measurements an identification problem needs.
+
+        Returns
+        -------
+        list of str
+            Names of design tasks.
+        """
         return [subproblem]
 
     def graph(self, model: KinematicModel, poses_per_leg: int) -> nx.DiGraph:
@@ -154,6 +166,12 @@ class Strategy(ABC):
 
         Nodes are named ``<kind>:<task>`` (``design:1``, ``identify:all``) and carry ``kind`` and
         ``task``; the update nodes are chained in the order the model is updated.
+
+        Returns
+        -------
+        networkx.DiGraph
+            Nodes ``pool``, ``design:<task>``, ``measure:<task>``, ``identify:<problem>``,
+            ``update:<problem>`` and ``evaluate``, each with its ``kind`` and ``task``.
         """
         import networkx as nx
 
@@ -199,7 +217,13 @@ class Strategy(ABC):
     rows_text: ClassVar[str] = "every row"
 
     def measured_numbers(self, measurements: Measurements) -> int:
-        """How many numbers the strategy measures: pose coordinates plus the joint readings it uses."""
+        """How many numbers the strategy measures: pose coordinates plus the joint readings it uses.
+
+        Returns
+        -------
+        int
+            How many numbers were measured (:meth:`pmcal.Measurements.count`).
+        """
         return measurements.count(per_leg_reading=not self.reads_every_encoder)
 
 
@@ -223,11 +247,23 @@ class DivideAndConquer(Strategy):
         return 0
 
     def design_tasks(self, model: KinematicModel, poses_per_leg: int) -> list[DesignTask]:
-        """One design of ``poses_per_leg`` poses per leg."""
+        """One design of ``poses_per_leg`` poses per leg.
+
+        Returns
+        -------
+        list of DesignTask
+            One task per leg.
+        """
         return [DesignTask(leg, (k,), int(poses_per_leg), k, k) for k, leg in enumerate(model.legs)]
 
     def subproblems(self, model: KinematicModel, measurements: Measurements) -> list[Subproblem]:
-        """Leg ``k``: its own and the common rows."""
+        """Leg ``k``: its own and the common rows.
+
+        Returns
+        -------
+        list of Subproblem
+            One problem per leg.
+        """
         return [Subproblem(leg, (k,), self._rows(measurements, k)) for k, leg in enumerate(model.legs)]
 
     def _rows(self, measurements: Measurements, k: int) -> np.ndarray:
@@ -250,7 +286,13 @@ class PooledDivideAndConquer(DivideAndConquer):
     rows_text = "every row, pooled"
 
     def inputs(self, model: KinematicModel, subproblem: str) -> list[str]:
-        """Every leg's measurements."""
+        """Every leg's measurements.
+
+        Returns
+        -------
+        list of str
+            Every design task: each leg uses every measured pose.
+        """
         return list(model.legs)
 
     def _rows(self, measurements: Measurements, k: int) -> np.ndarray:
@@ -271,12 +313,24 @@ class Traditional(Strategy):
         return 1
 
     def design_tasks(self, model: KinematicModel, poses_per_leg: int) -> list[DesignTask]:
-        """One design of ``poses_per_leg * n_legs`` common poses (as many poses as divide and conquer)."""
+        """One design of ``poses_per_leg * n_legs`` common poses (as many poses as divide and conquer).
+
+        Returns
+        -------
+        list of DesignTask
+            One task: the common poses of every leg.
+        """
         legs = tuple(range(model.n_legs))
         return [DesignTask("all", legs, int(poses_per_leg) * model.n_legs, COMMON, _COMMON_KEY)]
 
     def subproblems(self, model: KinematicModel, measurements: Measurements) -> list[Subproblem]:
-        """Every leg, every row."""
+        """Every leg, every row.
+
+        Returns
+        -------
+        list of Subproblem
+            One problem: every leg, every row.
+        """
         return [Subproblem("all", tuple(range(model.n_legs)), np.arange(len(measurements)))]
 
 
@@ -289,6 +343,11 @@ for _cls in (DivideAndConquer, Traditional, PooledDivideAndConquer):
 def register_strategy(strategy: Strategy) -> Strategy:
     """Add a :class:`Strategy` instance to :data:`STRATEGIES`.
 
+    Returns
+    -------
+    Strategy
+        The strategy registered.
+
     Raises
     ------
     DataError
@@ -299,6 +358,11 @@ def register_strategy(strategy: Strategy) -> Strategy:
 
 def get_strategy(strategy: str | Strategy, *, pooled: bool = False) -> Strategy:
     """The strategy for a name (or ``strategy`` itself); ``pooled`` selects the pooled variant.
+
+    Returns
+    -------
+    Strategy
+        The strategy object.
 
     Raises
     ------

@@ -17,6 +17,11 @@ def mechanism_graph(spec: MechanismSpec) -> nx.MultiGraph:
     """Links as nodes (``base``, ``platform``, ``leg<k>.link<i>``), joints as edges.
 
     Each edge carries ``joint`` (name), ``kind`` (R, P, U, S), ``actuated`` and ``leg``.
+
+    Returns
+    -------
+    networkx.MultiGraph
+        Links as nodes, joints as edges (with their kind and freedoms).
     """
     import networkx as nx  # imported where it is used: it is slow to import
 
@@ -72,6 +77,11 @@ def mobility(spec: MechanismSpec) -> int:
     ``M = lambda (n_links - 1 - n_joints) + sum(joint freedoms) - idle``, with ``lambda`` 3 in
     the plane and 6 in space. The links of :func:`mechanism_graph` are the base, the platform
     and ``len(chain) - 1`` links per leg; its joints, ``len(chain)`` per leg.
+
+    Returns
+    -------
+    int
+        The Grübler-Kutzbach mobility.
     """
     chain = spec.leg.chain
     legs = len(spec.legs)

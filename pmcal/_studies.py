@@ -72,15 +72,21 @@ def run_simulation(model: KinematicModel, strategies: list[str | Strategy], *, p
     ----------
     model : KinematicModel
     strategies : list of str or Strategy
-    poses_per_leg, seed, margin, weighted, criterion, method
+    poses_per_leg, seed : int
         As in :class:`~pmcal.CalibrationProtocol`.
     noise : NoiseModel, optional
         True measurement noise (m, rad); default the mechanism's. It is also the stated noise
         (weights, covariances), except when it is zero: then the mechanism's is stated.
     real : ParameterSet, optional
         The virtual mechanism's real parameters; default the plugin's embedded ones.
+    margin : float, optional
+        As in :class:`~pmcal.CalibrationProtocol`.
+    weighted : bool
+        As in :class:`~pmcal.CalibrationProtocol`.
     pooled : bool
         Applied to the strategies that have a pooled variant (divide and conquer).
+    criterion, method : str
+        As in :class:`~pmcal.CalibrationProtocol`.
     executor : concurrent.futures-style executor, optional
         Runs the protocol's tasks (default serially).
 

@@ -118,7 +118,7 @@ def _assert_close(name: str, analytic: np.ndarray, numeric: np.ndarray, rtol: fl
 
 
 def check_jacobians(mechanism, n: int = 50, rtol: float = 1e-6) -> None:
-    """df/dq, df/dphi, df/dr, C = dq/dphi and G = dq/dr equal central finite differences."""
+    """The derivatives df/dq, df/dphi, df/dr, C = dq/dphi and G = dq/dr equal central finite differences."""
     model = _model(mechanism)
     poses = _poses(model, n, seed=2)
     for k, leg in enumerate(model.legs):
@@ -271,6 +271,11 @@ def parametrize_with_checks(mechanisms: Iterable[str | MechanismSpec] | None = N
     ----------
     mechanisms : iterable, optional
         Names or specs; default every registered mechanism.
+
+    Returns
+    -------
+    pytest.MarkDecorator
+        A ``pytest.mark.parametrize`` over ``(spec, check)`` pairs with readable ids.
     """
     import pytest
 

@@ -75,7 +75,7 @@ def test_every_public_name_is_in_the_api_reference():
 
 def test_the_api_reference_names_the_documented_modules():
     api = (DOCS / "api.rst").read_text(encoding="utf-8")
-    for module in ("pmcal.testing",):
+    for module in ("pmcal.testing", "pmcal.plots"):
         assert module in api
 
 

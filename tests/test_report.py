@@ -5,6 +5,7 @@ from __future__ import annotations
 import base64
 import io
 import json
+import os
 import re
 
 import numpy as np
@@ -76,6 +77,8 @@ def _find(patch: np.ndarray, shot: np.ndarray, energy: np.ndarray) -> tuple[int,
 
 def test_the_report_shows_its_figures_in_a_real_browser(report5r, tmp_path):
     if find_chromium() is None:
+        if os.environ.get("PMCAL_REQUIRE_CHROMIUM"):
+            pytest.fail("PMCAL_REQUIRE_CHROMIUM is set but no chromium was found")
         pytest.skip("headless Chromium is not installed (Debian: apt-get install chromium chromium-driver); "
                     ".ci/run installs it")
     import matplotlib.image
