@@ -51,7 +51,7 @@ def _columns(model: KinematicModel, unit: str) -> np.ndarray:
 
 
 def error_statistics(values) -> dict[str, float]:
-    """``mean``, ``rms``, ``max`` and ``p95`` (95th percentile, linear interpolation) of errors.
+    """``mean``, ``rms``, ``max`` and ``p95`` (95th percentile, :func:`numpy.percentile`) of errors.
 
     Parameters
     ----------

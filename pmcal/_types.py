@@ -247,8 +247,9 @@ class MechanismSpec:
         Anything else a plugin wants ``pmcal info`` to show.
     orientation_convention : str, optional
         How the pose's angle coordinates (unit ``"rad"``, in pose order) parametrise the
-        platform's rotation: a scipy Euler sequence (lower case: rotations about the fixed axes,
-        upper case: about the moving axes), e.g. ``"xyz"`` for ``R = Rz(c) Ry(b) Rx(a)``.
+        platform's rotation: an Euler sequence of :meth:`scipy.spatial.transform.Rotation.from_euler`
+        (lower case: rotations about the fixed axes, upper case: about the moving axes), e.g.
+        ``"xyz"`` for ``R = Rz(c) Ry(b) Rx(a)``.
         Orientation errors are then true rotation angles. Not needed for a single angle (a
         planar rotation); without it, several angles are compared by the norm of their
         differences (logged as a warning).

@@ -1,8 +1,8 @@
 # planar-5r: calibrated parameters exported by pmcal (yaml); lengths in mm, angles in rad
 # written by pmcal 0.1.0; plugin planar-5r (pmcal 0.1.0)
-# date (UTC): 2026-12-15T05:35:06Z
+# date (UTC): 2026-12-15T05:40:27Z
 # command: pmcal export planar-5r calibrated.json --format yaml --units mm -o calibrated.yaml
-# input (parameters): calibrated.json sha256 67542415cc231486db65d65840eac9c1d856b29dbb3a9862330879fd76c0e45a
+# input (parameters): calibrated.json sha256 9ea0cbd1cfb32c72b03a768448d73b30dab38838730503e4c29aba26478e773f
 format: "pmcal-parameters"
 version: 1
 mechanism: "planar-5r"
