@@ -376,8 +376,7 @@ def _classify(doc: Mapping[str, Any], measurements: Sequence[str], held_out: Seq
             calibration.append(path)
         else:
             held.append(path)
-            notes.append(f"{path}: not the parameter file's measurement file (its SHA-256 is not in the parameter "
-                         "file's provenance): treated as held out")
+            notes.append(f"{path}: not named by the parameter file's provenance (another SHA-256): held out")
     return calibration, held, notes
 
 
@@ -420,7 +419,7 @@ def report_html(model: KinematicModel, parameters: str | os.PathLike, *, measure
     predicted_html, predicted = _predicted_section(model, params, cov, margin, n, figures)
     body = [_summary_section(model, doc, report, params_path, predicted)]
     if notes:
-        body.append("".join(f'<p class="warn">{_e(n)}</p>' for n in notes))
+        body.append("".join(f'<p class="note">{_e(n)}</p>' for n in notes))
     body.append(_parameter_section(model, params, nominal, std, report, figures))
     body.append(_identifiability_section(model, report, cov, figures))
     body.append(_residual_section(model, params, report, calibration, figures))

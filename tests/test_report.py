@@ -59,7 +59,7 @@ def test_the_report_is_one_self_contained_file(report5r, capsys):
 
     for name in ("cal.json", "meas.csv", "held.csv"):
         assert hashlib.sha256((out.parent / name).read_bytes()).hexdigest() in text, name
-    assert "held.csv: not the parameter file&#x27;s measurement file" in text  # classified as held out
+    assert "held.csv: not named by the parameter file&#x27;s provenance (another SHA-256): held out" in text
 
 
 def _find(patch: np.ndarray, shot: np.ndarray, energy: np.ndarray) -> tuple[int, int, float]:

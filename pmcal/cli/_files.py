@@ -20,7 +20,7 @@ from .._types import NoiseModel
 from .._workflow import design_plan, evaluate_parameters, identify_measurements, predicted_error_map
 from ..exceptions import DataError
 from ._choices import add_criterion, add_method, add_strategy
-from ._model_args import add_mechanism_arguments, model_from, provenance_of
+from ._model_args import add_mechanism_arguments, add_repeat_tolerance, model_from, provenance_of
 
 _UNITS = "All quantities are SI units: lengths in metres (m), angles in radians (rad)."
 
@@ -82,9 +82,7 @@ def register(sub) -> None:
     add_mechanism_arguments(p, fix=False)
     p.add_argument("--params", required=True, metavar="CALIBRATED.json", help="parameter JSON file")
     p.add_argument("--measurements", metavar="HELD-OUT.csv", help="held-out measurement CSV (SI units)")
-    p.add_argument("--repeat-tol", type=float, default=None, metavar="S",
-                   help="without a pose_id column: rows whose joint readings agree within S (rad or m) are repeated "
-                        "visits of one commanded pose; default: only pose_id groups visits")
+    add_repeat_tolerance(p)
     p.add_argument("--margin", type=float, default=None, metavar="M",
                    help="conditioning margin of the evaluation workspace; default the plugin's")
     p.add_argument("--points", type=int, default=500, metavar="N", help="about N workspace grid points; default 500")

@@ -18,6 +18,13 @@ def add_mechanism_arguments(p: argparse.ArgumentParser, *, fix: bool = True) -> 
                             "identified, no variance); '' identifies every parameter; default: the plugin's fixed ones")
 
 
+def add_repeat_tolerance(p: argparse.ArgumentParser) -> None:
+    """``--repeat-tol S``: group held-out rows without ``pose_id`` into repeated visits (ISO 9283)."""
+    p.add_argument("--repeat-tol", type=float, default=None, metavar="S",
+                   help="without a pose_id column: rows whose joint readings agree within S (rad or m) are repeated "
+                        "visits of one commanded pose (ISO 9283 AP and RP); default: only pose_id groups visits")
+
+
 def model_from(args: argparse.Namespace) -> KinematicModel:
     """The registered mechanism's model, with the ``--fix`` parameters held fixed."""
     model = build_model(args.mechanism)

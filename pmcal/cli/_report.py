@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from .._report import write_report
-from ._model_args import add_mechanism_arguments, model_from, provenance_of
+from ._model_args import add_mechanism_arguments, add_repeat_tolerance, model_from, provenance_of
 
 
 def register(sub) -> None:
@@ -26,9 +26,7 @@ def register(sub) -> None:
     p.add_argument("--measurements", nargs="+", default=[], metavar="FILE",
                    help="measurement CSV files (SI units): the calibration's own and/or held-out ones")
     p.add_argument("--held-out", nargs="+", default=[], metavar="FILE", help="measurement CSV files that are held out")
-    p.add_argument("--repeat-tol", type=float, default=None, metavar="S",
-                   help="held-out rows without pose_id whose joint readings agree within S (rad or m) are repeated "
-                        "visits of one commanded pose (ISO 9283)")
+    add_repeat_tolerance(p)
     p.add_argument("--margin", type=float, default=None, metavar="M",
                    help="conditioning margin of the workspace the prediction covers; default the calibration's")
     p.add_argument("--points", type=int, default=1500, metavar="N", help="about N workspace points; default 1500")

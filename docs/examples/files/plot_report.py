@@ -11,8 +11,8 @@ below, so this page always shows the report pmcal writes today. Everything happe
 temporary folder; all quantities are SI (m, rad).
 """
 
-import os
 import tempfile
+from contextlib import chdir
 from pathlib import Path
 
 import matplotlib.image
@@ -23,9 +23,9 @@ import pmcal
 from pmcal.cli import main
 
 model = pmcal.build_model("planar-5r")
-start = Path.cwd()
-os.chdir(tempfile.mkdtemp(prefix="pmcal-report-"))  # file names in the report are then short
-folder = Path(".")
+folder = Path(tempfile.mkdtemp(prefix="pmcal-report-"))
+# each command runs in that folder (``chdir``), as you would run them in a shell, so the file
+# names the report shows are short
 
 # %%
 # Measure, identify
@@ -33,9 +33,9 @@ folder = Path(".")
 # ``pmcal simulate --write-measurements`` stands in for the robot: the designed poses of divide
 # and conquer, measured on the 5R with Table 2's real parameters.
 
-main(["simulate", "planar-5r", "--strategy", "divide-and-conquer", "--write-measurements",
-      str(folder / "meas.csv")])
-main(["identify", "planar-5r", str(folder / "meas.csv"), "-o", str(folder / "calibrated.json")])
+with chdir(folder):
+    main(["simulate", "planar-5r", "--strategy", "divide-and-conquer", "--write-measurements", "meas.csv"])
+    main(["identify", "planar-5r", "meas.csv", "-o", "calibrated.json"])
 
 # %%
 # A held-out check with repeated visits
@@ -58,7 +58,8 @@ for i, command in enumerate(commands):
         ids.append(f"P{i + 1}")
 held = pmcal.Measurements(np.array(r), np.array(q), np.full(len(ids), -1), "held-out", None, np.array(ids, dtype=object))
 pmcal.write_measurements(folder / "held.csv", model, held)
-main(["evaluate", "planar-5r", "--params", str(folder / "calibrated.json"), "--measurements", str(folder / "held.csv")])
+with chdir(folder):
+    main(["evaluate", "planar-5r", "--params", "calibrated.json", "--measurements", "held.csv"])
 
 # %%
 # The report
@@ -66,8 +67,8 @@ main(["evaluate", "planar-5r", "--params", str(folder / "calibrated.json"), "--m
 # Both files are given with ``--measurements``: the one the parameter file's provenance names
 # (same SHA-256) is the calibration's data, whose residuals are shown; the other is held out.
 
-main(["report", "planar-5r", str(folder / "calibrated.json"), "--measurements", str(folder / "meas.csv"),
-      str(folder / "held.csv"), "-o", str(folder / "report.html")])
+with chdir(folder):
+    main(["report", "planar-5r", "calibrated.json", "--measurements", "meas.csv", "held.csv", "-o", "report.html"])
 print(f"{(folder / 'report.html').stat().st_size / 1e3:.0f} kB, one file")
 
 # %%
@@ -98,9 +99,8 @@ else:
 # standard errors, lengths in ``--units`` (here mm). A plugin adds its controllers' formats; the
 # Gough-Stewart plugin adds ``linuxcnc`` (:doc:`/controller`).
 
-main(["export", "planar-5r", str(folder / "calibrated.json"), "--format", "yaml", "--units", "mm",
-      "-o", str(folder / "calibrated.yaml")])
+with chdir(folder):
+    main(["export", "planar-5r", "calibrated.json", "--format", "yaml", "--units", "mm", "-o", "calibrated.yaml"])
 print("\n".join((folder / "calibrated.yaml").read_text().splitlines()[:16]))
 
-os.chdir(start)
 # sphinx_gallery_thumbnail_number = 1
