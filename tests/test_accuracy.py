@@ -94,3 +94,41 @@ def test_repeats_by_joint_tolerance(model5r):
     assert [list(rows) for _, rows in groups] == [[0, 1, 2], [3, 4, 5]]
     with pytest.raises(pmcal.DataError, match="repeat tolerance"):
         pmcal.repeat_groups(plain, tolerance=-1.0)
+
+
+def test_gough_held_out_orientation_errors_and_iso_angles():
+    from scipy.spatial.transform import Rotation
+
+    model = pmcal.build_model("gough")
+    rng = np.random.default_rng(5)
+    targets = model.workspace().sample(2, rng)
+    commands = model.inverse(targets, model.nominal)
+    rows_q, rows_r, ids = [], [], []
+    for i, q in enumerate(commands):
+        for _ in range(4):
+            q_actual = q + rng.normal(0.0, 2e-6, 6)
+            reached = model.forward(q_actual[None, :], model.default_real, seed=targets[i : i + 1])[0]
+            rows_q.append(q_actual)
+            rows_r.append(reached + np.r_[rng.normal(0, 1e-5, 3), rng.normal(0, 1e-4, 3)])
+            ids.append(f"G{i}")
+    held = pmcal.Measurements(np.array(rows_r), np.array(rows_q), np.full(8, -1), "held", None, np.array(ids, object))
+    acc = pmcal.held_out_accuracy(model, model.default_real, held)
+    predicted = model.forward(held.joints, model.default_real, seed=held.poses)
+    angle = (Rotation.from_euler("xyz", predicted[:, 3:]).inv() * Rotation.from_euler("xyz", held.poses[:, 3:])).magnitude()
+    np.testing.assert_allclose([r["orientation"] for r in acc["rows"]], angle, rtol=1e-9)
+    assert acc["calibrated"]["orientation"]["unit"] == "rad" and acc["calibrated"]["orientation"]["max"] < 1e-3
+    for entry in acc["iso9283"]["poses"]:
+        rows = np.flatnonzero(held.pose_id == entry["pose_id"])
+        commanded = model.forward(held.joints[rows].mean(axis=0)[None, :], model.default_real)[0]
+        for k, name in enumerate("abc"):  # ISO 9283: AP_a = mean(a_j) - a_c, RP_a = 3 S_a
+            a = held.poses[rows, 3 + k]
+            assert entry["AP_angles"][name] == pytest.approx(a.mean() - commanded[3 + k], abs=1e-12)
+            assert entry["RP_angles"][name] == pytest.approx(3 * np.std(a, ddof=1), rel=1e-9)
+        ap, rp = _hand_iso9283_3d(held.poses[rows, :3], commanded[:3])
+        assert entry["AP"] == pytest.approx(ap, rel=1e-9) and entry["RP"] == pytest.approx(rp, rel=1e-9)
+
+
+def _hand_iso9283_3d(attained, commanded):
+    bary = attained.mean(axis=0)
+    l = np.sqrt(((attained - bary) ** 2).sum(axis=1))
+    return float(np.sqrt(((bary - commanded) ** 2).sum())), float(l.mean() + 3 * np.sqrt(((l - l.mean()) ** 2).sum() / (len(l) - 1)))
