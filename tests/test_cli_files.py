@@ -70,7 +70,7 @@ def test_design_writes_a_plan(tmp_path, capsys, model5r):
 
 
 def test_help_states_si_units(capsys):
-    for cmd in ("design", "identify", "evaluate"):
+    for cmd in ("design", "identify", "evaluate", "report", "export"):
         with pytest.raises(SystemExit):
             main([cmd, "--help"])
         text = capsys.readouterr().out
