@@ -65,11 +65,15 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "JointLimitError", "MachineFileError",
     ),
     ".plugin": ("hookimpl", "hookspec",),
+    "._accuracy": ("held_out_accuracy", "iso9283", "repeat_groups", ),
+    "._export": ("EXPORTERS", "Exporter", "export_parameters", "get_exporter", "register_exporter", "convert_length", ),
+    "._report": ("write_report", ),
     "._studies": ("run_simulation",),
     "._setup": ("MeasurementSetup", "SensorFrame", "Target"),
 }
 
 if TYPE_CHECKING:  # pragma: no cover
+    from ._accuracy import held_out_accuracy, iso9283, repeat_groups
     from ._design import (
         CRITERIA,
         DesignCriterion,
@@ -99,6 +103,7 @@ if TYPE_CHECKING:  # pragma: no cover
         predicted_errors,
         prediction_matrix,
     )
+    from ._export import EXPORTERS, Exporter, convert_length, export_parameters, get_exporter, register_exporter
     from ._identify import (
         IdentifiabilityReport,
         IdentificationResult,
@@ -137,6 +142,7 @@ if TYPE_CHECKING:  # pragma: no cover
         get_registry,
         list_mechanisms,
     )
+    from ._report import write_report
     from ._setup import MeasurementSetup, SensorFrame, Target
     from ._simulation import VirtualMechanism, disturbed_parameters
     from ._strategies import (
@@ -315,6 +321,16 @@ __all__ = [
     "BoxWorkspace",
     "inscribed_radius",
     "maximal_inscribed_disc",
+    "held_out_accuracy",
+    "iso9283",
+    "repeat_groups",
+    "EXPORTERS",
+    "Exporter",
+    "export_parameters",
+    "get_exporter",
+    "register_exporter",
+    "convert_length",
+    "write_report",
     # errors
     "PmcalError",
     "PluginError",

@@ -122,7 +122,13 @@ class Estimator(ABC):
         return f"{type(self).__name__}(weighted={self.weighted}, max_iter={self.max_iter}, xtol={self.xtol:g})"
 
     def options(self) -> dict[str, Any]:
-        """JSON-ready settings (for result documents)."""
+        """JSON-ready settings (for result documents).
+
+        Returns
+        -------
+        dict
+            The estimator's settings, JSON-ready.
+        """
         return {"method": self.name, "weighted": self.weighted, "max_iter": self.max_iter, "xtol": self.xtol}
 
     @abstractmethod
@@ -144,6 +150,11 @@ class GaussNewton(Estimator):
 
         Only the problems still iterating are linearised when the problem offers
         ``subset(indices)`` (a batch of those problems); the numbers are the same either way.
+
+        Returns
+        -------
+        EstimatorFit
+            The estimates of every problem of the batch, with their iterations and status.
         """
         z = np.array(z0, dtype=float)
         T = z.shape[0]
@@ -206,7 +217,13 @@ class LevenbergMarquardt(Estimator):
     initial_damping: ClassVar[float] = 1e-3
 
     def fit(self, problem: LeastSquaresProblem, z0: np.ndarray) -> EstimatorFit:
-        """Damped Gauss-Newton steps, accepted when they lower the cost (each problem on its own)."""
+        """Damped Gauss-Newton steps, accepted when they lower the cost (each problem on its own).
+
+        Returns
+        -------
+        EstimatorFit
+            The estimates of every problem of the batch, with their iterations and status.
+        """
         z = np.array(z0, dtype=float)
         T = z.shape[0]
         lin = problem.linearize(z, self.weighted)
@@ -267,6 +284,11 @@ ESTIMATORS.register(LevenbergMarquardt)
 def register_estimator(cls: type[Estimator]) -> type[Estimator]:
     """Add an :class:`Estimator` subclass to :data:`ESTIMATORS` (usable as a class decorator).
 
+    Returns
+    -------
+    type
+        The estimator class registered.
+
     Raises
     ------
     DataError
@@ -285,6 +307,11 @@ def get_estimator(method: str | Estimator, **options: Any) -> Estimator:
         already configured estimator, returned as is.
     **options
         Constructor arguments (``weighted``, ``max_iter``, ``xtol``) for a name.
+
+    Returns
+    -------
+    Estimator
+        A configured estimator.
 
     Raises
     ------

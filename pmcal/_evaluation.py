@@ -3,7 +3,8 @@
 The local positioning error at a target pose (Figure 4 of the paper): command the joints from
 the *calibrated* inverse kinematics at the target, let the *real* mechanism move (real forward
 kinematics), and measure the distance to the target. Position (m) and orientation (rad)
-coordinates are told apart by their units and reported separately.
+coordinates are told apart by their units and reported separately; the orientation error is the
+true rotation angle (:mod:`pmcal._rotations`).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import numpy as np
 
 from ._model import KinematicModel
 from ._parameters import ParameterSet
+from ._rotations import orientation_error
 
 __all__ = [
     "position_columns",
@@ -43,16 +45,16 @@ def positioning_errors(model: KinematicModel, targets, calibrated: ParameterSet,
     Returns
     -------
     dict
-        ``"position"`` (N,) in m, and ``"orientation"`` (N,) in rad when the pose has angles.
+        ``"position"`` (N,) in m, and ``"orientation"`` (N,), the rotation angle in rad, when the pose has angles.
     """
     targets = np.asarray(targets, float)
     q = model.inverse(targets, calibrated)
     reached = model.forward(q, real, seed=targets)
     d = reached - targets
     out = {"position": np.linalg.norm(d[:, position_columns(model)], axis=1)}
-    rot = orientation_columns(model)
-    if rot.size:
-        out["orientation"] = np.linalg.norm(d[:, rot], axis=1)
+    rot = orientation_error(model.spec, reached, targets)
+    if rot is not None:
+        out["orientation"] = rot
     return out
 
 
@@ -95,8 +97,8 @@ def batch_positioning_rms(model: KinematicModel, targets, estimates: np.ndarray,
         reached_poses = np.stack([model.forward(q[t], truths[t], seed=targets) for t in range(T)])
     d = reached_poses - grid
     rms = np.sqrt(np.mean(np.sum(d[..., position_columns(model)] ** 2, axis=2), axis=1))
-    rot_cols = orientation_columns(model)
-    rot = np.sqrt(np.mean(np.sum(d[..., rot_cols] ** 2, axis=2), axis=1)) if rot_cols.size else np.full(T, np.nan)
+    angle = orientation_error(model.spec, reached_poses, grid)
+    rot = np.sqrt(np.mean(angle**2, axis=1)) if angle is not None else np.full(T, np.nan)
     return np.where(ok, rms, np.nan), np.where(ok, rot, np.nan)
 
 
@@ -134,6 +136,11 @@ def error_sensitivity(model: KinematicModel, params: ParameterSet, poses) -> np.
 
     To first order, commanding with parameters off by ``dphi`` moves the real end effector by
     ``G^-1 C dphi`` (``G`` the stacked ``dq/dr``, ``C`` the block-diagonal ``dq/dphi``).
+
+    Returns
+    -------
+    ndarray, shape (N, m, n_legs * n_params)
+        The sensitivity of the reached pose to each parameter, at each pose.
     """
     poses = np.asarray(poses, float)
     q = model.inverse(poses, params)
@@ -150,6 +157,11 @@ def prediction_matrix(model: KinematicModel, params: ParameterSet, poses, leg: i
 
     ``trace(W cov)`` is the mean squared positioning error a parameter covariance ``cov``
     predicts over those poses: the I-optimality criterion. With ``leg``, the block of that leg.
+
+    Returns
+    -------
+    ndarray, shape (P, P)
+        ``W``, with ``P = n_legs * n_params`` (or ``n_params`` for one leg).
     """
     M = error_sensitivity(model, params, poses)[:, position_columns(model), :]
     if leg is not None:
@@ -162,6 +174,11 @@ def predicted_errors(model: KinematicModel, params: ParameterSet, cov: np.ndarra
     """Expected RMS positioning error (m) at each pose for a parameter covariance ``cov``.
 
     ``cov`` has shape ``(n_legs * n_params,)*2``, legs in order.
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        The expected RMS positioning error at each pose (m).
     """
     M = error_sensitivity(model, params, poses)[:, position_columns(model), :]
     return np.sqrt(np.einsum("nmp,pq,nmq->n", M, cov, M))

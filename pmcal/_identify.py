@@ -103,6 +103,11 @@ def identifiability(C: np.ndarray, names: Sequence[str], *, cond_limit: float = 
         Parameter names, for the report.
     cond_limit : float
         Condition number above which the problem counts as nearly rank deficient.
+
+    Returns
+    -------
+    IdentifiabilityReport
+        Rank, condition, singular values and the weak directions, named.
     """
     C = np.asarray(C, float)
     n = C.shape[1]
@@ -257,6 +262,16 @@ class IdentificationResult:
     def leg_size(self) -> int:
         """Number of parameters per leg in ``x`` (the shared ones come after every leg's)."""
         return (len(self.x) - len(self.shared)) // len(self.legs)
+
+    def __repr__(self) -> str:
+        from ._display import identification_repr
+
+        return identification_repr(self)
+
+    def _repr_html_(self) -> str:
+        from ._display import identification_html
+
+        return identification_html(self)
 
     def leg_values(self, i: int) -> np.ndarray:
         """Identified parameters of the ``i``-th identified leg."""

@@ -13,6 +13,9 @@ one column per pose coordinate
     position in the sensor frame (m), targets ``t1``, ``t2``... in order.
 ``q<leg>``
     One per leg: that leg's joint reading (``q1``, ``q2``), in the joint's SI unit.
+``pose_id``
+    Optional. The commanded pose the row is a visit of: rows with the same label are repeated
+    visits of one commanded pose (ISO 9283 accuracy and repeatability); empty for no repeat.
 
 A ``# setup: measure=positions; targets=t1,t2,t3; sensor_frame=identified`` comment line
 records the measurement setup (``sensor_frame`` is ``base``, ``known`` or ``identified``).
@@ -48,6 +51,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = [
     "LEG_COLUMN",
+    "POSE_ID_COLUMN",
     "PARAMETER_FORMAT",
     "PARAMETER_FORMAT_VERSION",
     "measurement_columns",
@@ -61,12 +65,21 @@ __all__ = [
 ]
 
 LEG_COLUMN = "leg"
+POSE_ID_COLUMN = "pose_id"
 PARAMETER_FORMAT = "pmcal-parameters"
 PARAMETER_FORMAT_VERSION = 1
-_RESERVED = ("format", "version", "mechanism", "plugin_version", "units", "legs", "covariance", "shared")
+_RESERVED = ("format", "version", "mechanism", "plugin_version", "units", "legs", "covariance", "shared",
+             "provenance")
 
 
 # -- helpers ---------------------------------------------------------------------------------
+def _ordinary_mode(path: str) -> None:
+    """Give a temporary file from :func:`tempfile.mkstemp` (mode 0600) an ordinary file's mode (0666 & ~umask)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(path, 0o666 & ~umask)
+
+
 def _atomic_write(path: str | os.PathLike, text: str, error: type[PmcalError]) -> None:
     """Write ``text`` to ``path`` atomically (temporary file + :func:`os.replace`)."""
     path = Path(path)
@@ -78,6 +91,7 @@ def _atomic_write(path: str | os.PathLike, text: str, error: type[PmcalError]) -
             fh.write(text)
             fh.flush()
             os.fsync(fh.fileno())
+        _ordinary_mode(tmp)
         os.replace(tmp, path)
         tmp = None
     except OSError as exc:
@@ -122,6 +136,11 @@ def measurement_columns(model: KinematicModel, targets: int | Sequence[str] = 0)
     targets : int or sequence of str
         Targets measured by position instead of the pose: how many (named ``t1``, ``t2``...)
         or their names; their columns are ``<name>_x``, ``<name>_y`` (and ``<name>_z`` in space).
+
+    Returns
+    -------
+    list of str
+        The column names, in the order files are written.
     """
     joints = [_joint_column(leg) for leg in model.legs]
     if not targets:
@@ -173,8 +192,17 @@ def read_setup_header(path: str | os.PathLike) -> dict[str, str]:
     return {}
 
 
+def _provenance_record(model: KinematicModel, record: Mapping[str, Any] | None) -> Mapping[str, Any]:
+    from ._provenance import provenance
+
+    return provenance(model) if record is None else record
+
+
 def _csv_text(model: KinematicModel, kind: str, poses, joints, legs, comment: str | None,
-              targets: np.ndarray | None = None, setup: MeasurementSetup | None = None) -> str:
+              targets: np.ndarray | None = None, setup: MeasurementSetup | None = None,
+              record: Mapping[str, Any] | None = None, pose_id=None) -> str:
+    from ._provenance import provenance_lines
+
     poses = np.asarray(poses, float)
     joints = np.asarray(joints, float)
     legs = np.asarray(legs, int).reshape(-1)
@@ -204,26 +232,32 @@ def _csv_text(model: KinematicModel, kind: str, poses, joints, legs, comment: st
         elif setup is not None and setup.sensor is not None:
             buf.write("# pose columns: the platform frame's pose in the sensor frame (m, rad)\n")
     buf.write("# leg: the leg whose experiment the pose belongs to; empty = every leg uses the pose\n")
+    if pose_id is not None:
+        buf.write(f"# {POSE_ID_COLUMN}: rows with the same label are visits of one commanded pose\n")
     if comment:
         for line in str(comment).splitlines():
             buf.write(f"# {line}\n")
+    for line in provenance_lines(_provenance_record(model, record)):
+        buf.write(f"# {line}\n")
     w = csv.writer(buf, lineterminator="\n")
     columns: int | list[str] = 0
     if targets is not None:
         columns = [t.name for t in setup.targets] if setup is not None else int(np.shape(targets)[1])
-    w.writerow(measurement_columns(model, columns))
+    w.writerow(measurement_columns(model, columns) + ([POSE_ID_COLUMN] if pose_id is not None else []))
     for i in range(N):
         w.writerow([
             "" if legs[i] == COMMON else model.legs[legs[i]],
             *(repr(float(v)) for v in observed[i]),
             *(repr(float(v)) for v in joints[i]),
+            *([str(pose_id[i])] if pose_id is not None else []),
         ])
     return buf.getvalue()
 
 
 # -- measurements ----------------------------------------------------------------------------
 def write_measurements(path: str | os.PathLike, model: KinematicModel, measurements: Measurements, *,
-                       comment: str | None = None, setup: MeasurementSetup | None = None) -> None:
+                       comment: str | None = None, setup: MeasurementSetup | None = None,
+                       provenance: Mapping[str, Any] | None = None) -> None:
     """Write measurements to a CSV file (atomically, bit-exact floats).
 
     Parameters
@@ -237,6 +271,9 @@ def write_measurements(path: str | os.PathLike, model: KinematicModel, measureme
     setup : MeasurementSetup, optional
         The measurement setup, recorded in a ``# setup:`` line (target positions are written
         instead of the poses when the measurements hold them).
+    provenance : dict, optional
+        The provenance record (:mod:`pmcal._provenance`: versions, date, command, input files'
+        SHA-256), written as comment lines; default one naming this process's command line.
 
     Raises
     ------
@@ -244,12 +281,12 @@ def write_measurements(path: str | os.PathLike, model: KinematicModel, measureme
         When the measurements do not fit the mechanism or the file cannot be written.
     """
     text = _csv_text(model, "measurements", measurements.poses, measurements.joints, measurements.leg, comment,
-                     targets=measurements.targets, setup=setup)
+                     targets=measurements.targets, setup=setup, record=provenance, pose_id=measurements.pose_id)
     _atomic_write(path, text, MeasurementFileError)
 
 
 def write_plan(path: str | os.PathLike, model: KinematicModel, poses, legs, commands, *,
-               comment: str | None = None) -> None:
+               comment: str | None = None, provenance: Mapping[str, Any] | None = None) -> None:
     """Write a measurement plan: the poses to visit and the joint commands that reach them.
 
     The plan has the columns of a measurement file, the ``q`` columns holding the commands of
@@ -267,9 +304,13 @@ def write_plan(path: str | os.PathLike, model: KinematicModel, poses, legs, comm
     commands : array_like, shape (N, n_legs)
         Joint commands (SI units).
     comment : str, optional
+        Extra comment lines written after the header comment.
+    provenance : dict, optional
+        The provenance record, written as comment lines (as in :func:`write_measurements`).
     """
     text = _csv_text(model, "plan", poses, commands, legs,
-                     comment or "q columns: nominal-model joint commands; replace pose and q cells by the measured values")
+                     comment or "q columns: nominal-model joint commands; replace pose and q cells by the measured values",
+                     record=provenance)
     _atomic_write(path, text, MeasurementFileError)
 
 
@@ -298,12 +339,12 @@ def read_measurements(path: str | os.PathLike, model: KinematicModel) -> Measure
     """
     src = str(path)
     text = _read_text(path, MeasurementFileError)
-    expected = measurement_columns(model)
-    required = expected[1:]
+    expected = [*measurement_columns(model), POSE_ID_COLUMN]
+    required = expected[1:-1]
     header: list[str] | None = None
     index: dict[str, int] = {}
     header_line = 0
-    poses, joints, legs, lines, targets = [], [], [], [], []
+    poses, joints, legs, lines, targets, ids = [], [], [], [], [], []
     target_names: list[str] = []
     axes = "xyz"[: 3 if model.spec.spatial else 2]
     in_sensor_frame = False
@@ -336,8 +377,8 @@ def read_measurements(path: str | os.PathLike, model: KinematicModel) -> Measure
                     if t and t not in target_names:
                         target_names.append(t)
             if target_names:
-                expected = measurement_columns(model, target_names)
-                required = expected[1:]
+                expected = [*measurement_columns(model, target_names), POSE_ID_COLUMN]
+                required = expected[1:-1]
             for col, name in enumerate(cells, start=1):
                 if name in index:
                     raise MeasurementFileError(
@@ -347,14 +388,14 @@ def read_measurements(path: str | os.PathLike, model: KinematicModel) -> Measure
                 if name not in expected:
                     raise MeasurementFileError(
                         f"{src}, line {lineno}, column {col}: unknown column {name!r}; "
-                        f"expected columns {expected} ({LEG_COLUMN!r} optional)"
+                        f"expected columns {expected} ({LEG_COLUMN!r} and {POSE_ID_COLUMN!r} optional)"
                     )
                 index[name] = col - 1
             missing = [c for c in required if c not in index]
             if missing:
                 raise MeasurementFileError(
                     f"{src}, line {lineno}: missing column(s) {missing}; expected columns {expected} "
-                    f"({LEG_COLUMN!r} optional)"
+                    f"({LEG_COLUMN!r} and {POSE_ID_COLUMN!r} optional)"
                 )
             continue
         if len(cells) != len(header):
@@ -394,6 +435,7 @@ def read_measurements(path: str | os.PathLike, model: KinematicModel) -> Measure
         joints.append([number(_joint_column(leg)) for leg in model.legs])
         legs.append(k)
         lines.append(lineno)
+        ids.append(cells[index[POSE_ID_COLUMN]] if POSE_ID_COLUMN in index else "")
     if header is None:
         raise MeasurementFileError(f"{src}: empty file: no header row (expected columns {expected})")
     if not poses:
@@ -401,6 +443,7 @@ def read_measurements(path: str | os.PathLike, model: KinematicModel) -> Measure
     return Measurements(
         np.array(poses, float), np.array(joints, float), np.array(legs, int), src, np.array(lines, int),
         np.array(targets, float) if target_names else None, "sensor" if in_sensor_frame else "base",
+        np.array(ids, dtype=object) if POSE_ID_COLUMN in index else None,
     )
 
 
@@ -411,7 +454,8 @@ def _flat_names(model: KinematicModel) -> list[str]:
 
 def write_parameters(path: str | os.PathLike, model: KinematicModel, params: ParameterSet, *,
                      covariance=None, std=None, extra: Mapping[str, Any] | None = None,
-                     shared: Sequence[Mapping[str, Any]] = ()) -> None:
+                     shared: Sequence[Mapping[str, Any]] = (),
+                     provenance: Mapping[str, Any] | None = None) -> None:
     """Write a parameter file (JSON, SI units), atomically.
 
     Parameters
@@ -432,6 +476,9 @@ def write_parameters(path: str | os.PathLike, model: KinematicModel, params: Par
         ``estimated`` (or ``value``) and ``std``; written as the list ``shared`` of ``{name,
         value, unit, std}``. ``covariance`` may then cover them too (legs first, then shared,
         in this order).
+    provenance : dict, optional
+        The ``"provenance"`` entry (versions, date, command, input files' SHA-256); default one
+        naming this process's command line.
 
     Raises
     ------
@@ -480,6 +527,7 @@ def write_parameters(path: str | os.PathLike, model: KinematicModel, params: Par
         "covariance": None if cov is None else {
             "order": _flat_names(model) + ([str(s["name"]) for s in shared] if cov.shape[0] > L * n else []),
             "matrix": cov.tolist()},
+        "provenance": dict(_provenance_record(model, provenance)),
     }
     if shared:
         doc["shared"] = [{"name": str(s["name"]), "value": _finite(str(path), f"shared {s['name']!r}",

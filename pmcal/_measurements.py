@@ -36,6 +36,11 @@ class Measurements:
         only; ``poses`` are then not measured (NaN).
     frame : {"base", "sensor"}
         The frame the poses are measured in (``"sensor"``: a measurement setup's sensor frame).
+    pose_id : ndarray of str, shape (N,), optional
+        The commanded pose each row is a visit of (the optional ``pose_id`` column of a
+        measurement file): rows with the same non-empty label are repeated visits of one
+        commanded pose, as ISO 9283 accuracy and repeatability need; ``""`` for a row that is
+        no repeat.
     """
 
     poses: np.ndarray
@@ -45,6 +50,7 @@ class Measurements:
     lines: np.ndarray | None = field(default=None)
     targets: np.ndarray | None = field(default=None)
     frame: str = "base"
+    pose_id: np.ndarray | None = field(default=None)
 
     def __post_init__(self):
         p = np.asarray(self.poses, float)
@@ -72,12 +78,23 @@ class Measurements:
         object.__setattr__(self, "poses", p)
         object.__setattr__(self, "joints", j)
         object.__setattr__(self, "leg", g)
+        if self.pose_id is not None:
+            ids = np.array([str(v) for v in np.asarray(self.pose_id, object).reshape(-1)], dtype=object)
+            if ids.shape != (p.shape[0],):
+                raise DataError(f"{self.source}: {ids.shape[0]} pose ids for {p.shape[0]} measured poses")
+            object.__setattr__(self, "pose_id", ids)
 
     def __len__(self) -> int:
         return self.poses.shape[0]
 
     def rows_for(self, leg: int, pooled: bool = False) -> np.ndarray:
-        """Indices of the rows leg ``leg`` uses: its own and the common ones, or all if pooled."""
+        """Indices of the rows leg ``leg`` uses: its own and the common ones, or all if pooled.
+
+        Returns
+        -------
+        ndarray of int
+            Row indices, in order.
+        """
         if pooled:
             return np.arange(len(self))
         return np.flatnonzero((self.leg == leg) | (self.leg == COMMON))
@@ -88,21 +105,37 @@ class Measurements:
         return self.poses if self.targets is None else self.targets.reshape(len(self), -1)
 
     def subset(self, rows) -> Measurements:
-        """The measurements at the given rows."""
+        """The measurements at the given rows.
+
+        Returns
+        -------
+        Measurements
+            A new set with those rows (source, lines and pose ids kept).
+        """
         rows = np.asarray(rows, int)
         return Measurements(
             self.poses[rows], self.joints[rows], self.leg[rows], self.source,
             None if self.lines is None else self.lines[rows],
             None if self.targets is None else self.targets[rows], self.frame,
+            None if self.pose_id is None else self.pose_id[rows],
         )
 
     @staticmethod
     def concatenate(parts: list[Measurements]) -> Measurements:
-        """Join several measurement sets (same mechanism)."""
+        """Join several measurement sets (same mechanism).
+
+        Returns
+        -------
+        Measurements
+            The rows of every part, in order.
+        """
         if not parts:
             raise DataError("no measurements to join")
         lines = None if any(p.lines is None for p in parts) else np.concatenate([p.lines for p in parts])
         targets = None if any(p.targets is None for p in parts) else np.concatenate([p.targets for p in parts])
+        ids = None
+        if any(p.pose_id is not None for p in parts):
+            ids = np.concatenate([p.pose_id if p.pose_id is not None else np.full(len(p), "", object) for p in parts])
         return Measurements(
             np.vstack([p.poses for p in parts]),
             np.vstack([p.joints for p in parts]),
@@ -111,7 +144,44 @@ class Measurements:
             lines,
             targets,
             parts[0].frame,
+            ids,
         )
+
+    def to_dataframe(self, model):
+        """The measurements as a pandas DataFrame, with the columns of a measurement file.
+
+        Parameters
+        ----------
+        model : KinematicModel
+            Names the columns (``leg``, the pose coordinates, ``q<leg>``; ``pose_id`` and
+            ``line`` when known).
+
+        Returns
+        -------
+        pandas.DataFrame
+        """
+        from ._dataframes import measurements_to_frame
+
+        return measurements_to_frame(self, model)
+
+    @classmethod
+    def from_dataframe(cls, frame, model, source: str = "DataFrame") -> Measurements:
+        """Measurements from a DataFrame whose columns are named as in a measurement file.
+
+        Parameters
+        ----------
+        frame : pandas.DataFrame
+        model : KinematicModel
+        source : str
+            Names the data in messages.
+
+        Returns
+        -------
+        Measurements
+        """
+        from ._dataframes import measurements_from_frame
+
+        return measurements_from_frame(frame, model, source)
 
     def count(self, per_leg_reading: bool) -> int:
         """How many numbers were measured: pose coordinates plus joint readings used.
@@ -121,6 +191,11 @@ class Measurements:
         per_leg_reading : bool
             True when a leg's own pose counts one joint reading (divide and conquer without
             pooling); False when every joint reading counts.
+
+        Returns
+        -------
+        int
+            The number of measured values used.
         """
         m = self.observations.shape[1]
         n_legs = self.joints.shape[1]

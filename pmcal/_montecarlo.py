@@ -124,6 +124,16 @@ class MonteCarloResult:
         return np.array([[p not in self.fixed and f"{leg}.{p}" not in self.held for p in self.parameter_names]
                          for leg in self.legs])
 
+    def __repr__(self) -> str:
+        from ._display import monte_carlo_repr
+
+        return monte_carlo_repr(self)
+
+    def _repr_html_(self) -> str:
+        from ._display import monte_carlo_html
+
+        return monte_carlo_html(self)
+
     def to_dict(self) -> dict:
         """JSON-ready summary."""
         out: dict[str, Any] = {"mechanism": self.mechanism, "trials": self.trials, "seed": self.seed,

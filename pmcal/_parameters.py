@@ -69,7 +69,13 @@ class ParameterSet:
         return self._values
 
     def leg_index(self, leg: int | str) -> int:
-        """Position of a leg given by index or name."""
+        """Position of a leg given by index or name.
+
+        Returns
+        -------
+        int
+            The leg's position in ``legs``.
+        """
         if isinstance(leg, str):
             if leg not in self.legs:
                 raise DataError(f"unknown leg {leg!r}; legs are {list(self.legs)}")
@@ -79,17 +85,35 @@ class ParameterSet:
         return int(leg)
 
     def leg(self, leg: int | str) -> np.ndarray:
-        """The parameter vector of one leg (read-only)."""
+        """The parameter vector of one leg (read-only).
+
+        Returns
+        -------
+        ndarray, shape (n_params,)
+            A read-only view.
+        """
         return self._values[self.leg_index(leg)]
 
     def with_leg(self, leg: int | str, values) -> ParameterSet:
-        """A new set with one leg's values replaced."""
+        """A new set with one leg's values replaced.
+
+        Returns
+        -------
+        ParameterSet
+            The new set; this one is unchanged.
+        """
         arr = self._values.copy()
         arr[self.leg_index(leg)] = np.asarray(values, dtype=float)
         return ParameterSet(self.legs, self.names, arr)
 
     def as_dict(self) -> dict[str, dict[str, float]]:
-        """``{leg: {parameter: value}}``."""
+        """``{leg: {parameter: value}}``.
+
+        Returns
+        -------
+        dict
+            A new nested dict of floats.
+        """
         return {leg: dict(zip(self.names, map(float, row))) for leg, row in zip(self.legs, self._values)}
 
     def __sub__(self, other: ParameterSet) -> np.ndarray:
@@ -108,3 +132,43 @@ class ParameterSet:
 
     def __repr__(self) -> str:
         return f"ParameterSet(legs={list(self.legs)}, names={list(self.names)})"
+
+    def to_dataframe(self):
+        """The values as a pandas DataFrame: index ``leg`` (the leg names), one column per parameter.
+
+        Returns
+        -------
+        pandas.DataFrame
+
+        Raises
+        ------
+        DataError
+            When pandas is not installed.
+        """
+        from ._dataframes import parameters_to_frame
+
+        return parameters_to_frame(self)
+
+    @classmethod
+    def from_dataframe(cls, frame, names=None, legs=None) -> ParameterSet:
+        """A parameter set from a DataFrame with one row per leg (the index, or a ``leg`` column).
+
+        Parameters
+        ----------
+        frame : pandas.DataFrame
+        names, legs : sequence of str, optional
+            The columns and rows to take, in order (e.g. ``model.parameter_names`` and
+            ``model.legs``); default all, in the frame's order.
+
+        Returns
+        -------
+        ParameterSet
+        """
+        from ._dataframes import parameters_from_frame
+
+        return parameters_from_frame(frame, names, legs)
+
+    def _repr_html_(self) -> str:
+        from ._display import parameters_html
+
+        return parameters_html(self, caption=repr(self))

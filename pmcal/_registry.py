@@ -213,11 +213,22 @@ class Registry:
                 "disabled until all but one are uninstalled or blocked (PMCAL_BLOCK_PLUGINS)")
 
     def names(self) -> list[str]:
-        """Names of the registered mechanisms, sorted."""
+        """Names of the registered mechanisms, sorted.
+
+        Returns
+        -------
+        list of str
+            The registered mechanism names, sorted.
+        """
         return list(self._collect())
 
     def spec(self, name: str) -> MechanismSpec:
         """The specification of a registered mechanism.
+
+        Returns
+        -------
+        MechanismSpec
+            The validated specification.
 
         Raises
         ------
@@ -240,7 +251,13 @@ class Registry:
         return specs[name][0]
 
     def provider(self, name: str) -> PluginInfo:
-        """Which plugin provides a mechanism."""
+        """Which plugin provides a mechanism.
+
+        Returns
+        -------
+        PluginInfo
+            The plugin's entry-point name, distribution and version.
+        """
         self.spec(name)
         return self._collect()[name][1]
 
@@ -251,11 +268,12 @@ class Registry:
         Each plugin's contribution is checked as it is added; a broken one is reported like a
         broken plugin (or raises in strict mode) and the others are kept.
         """
-        from . import _design, _estimators, _strategies
+        from . import _design, _estimators, _export, _strategies
 
         hooks = (("pmcal_strategies", lambda: _strategies.register_strategy),
                  ("pmcal_estimators", lambda: _estimators.register_estimator),
-                 ("pmcal_criteria", lambda: _design.register_criterion))
+                 ("pmcal_criteria", lambda: _design.register_criterion),
+                 ("pmcal_exporters", lambda: _export.register_exporter))
         for hook, registrar in hooks:
             for impl in getattr(self.manager.hook, hook).get_hookimpls():
                 register = registrar()
@@ -274,12 +292,24 @@ def get_registry() -> Registry:
 
 
 def get_mechanism(name: str) -> MechanismSpec:
-    """The specification of a registered mechanism, by name."""
+    """The specification of a registered mechanism, by name.
+
+    Returns
+    -------
+    MechanismSpec
+        The registered specification.
+    """
     return get_registry().spec(name)
 
 
 def list_mechanisms() -> list[tuple[str, PluginInfo]]:
-    """Registered mechanisms with their providers, sorted by name."""
+    """Registered mechanisms with their providers, sorted by name.
+
+    Returns
+    -------
+    list of str
+        The registered mechanism names, sorted.
+    """
     reg = get_registry()
     return [(n, reg.provider(n)) for n in reg.names()]
 

@@ -278,6 +278,14 @@ class MechanismSpec:
         built for this spec is drawn in; it takes the place of the bounds the plugin passes to
         :class:`~pmcal.BoxWorkspace` (or lets it pass none). A machine file's ``[workspace]``
         table sets it.
+    orientation_convention : str, optional
+        How the pose's angle coordinates (unit ``"rad"``, in pose order) parametrise the
+        platform's rotation: an Euler sequence of :meth:`scipy.spatial.transform.Rotation.from_euler`
+        (lower case: rotations about the fixed axes, upper case: about the moving axes), e.g.
+        ``"xyz"`` for ``R = Rz(c) Ry(b) Rx(a)``.
+        Orientation errors are then true rotation angles. Not needed for a single angle (a
+        planar rotation); without it, several angles are compared by the norm of their
+        differences (logged as a warning).
     """
 
     name: str
@@ -300,6 +308,7 @@ class MechanismSpec:
     pose_convention: str | None = None
     family: MechanismFamily | None = None
     workspace_bounds: tuple[tuple[float, ...], tuple[float, ...]] | None = None
+    orientation_convention: str | None = None
 
     @property
     def leg_names(self) -> tuple[str, ...]:

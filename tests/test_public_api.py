@@ -6,6 +6,9 @@ import pmcal
 import pmcal.hookspecs
 
 PUBLIC = sorted([
+    'write_report',
+    'EXPORTERS', 'Exporter', 'export_parameters', 'get_exporter', 'register_exporter', 'convert_length',
+    'held_out_accuracy', 'iso9283', 'repeat_groups',
     'BoxWorkspace', 'COMMON', 'CRITERIA', 'CalibrationProtocol', 'CalibrationResult', 'ConvergenceError',
     'Coordinate', 'DataError', 'DesignCriterion', 'DesignResult', 'DesignScorer', 'DesignTask', 'DiscWorkspace',
     'DivideAndConquer', 'DuplicateMechanismError', 'ESTIMATORS', 'Estimator', 'EstimatorFit', 'FamilyParameter',
@@ -45,7 +48,7 @@ def test_every_public_callable_is_documented():
 
 def test_every_hook_is_documented():
     hooks = [n for n in dir(pmcal.hookspecs) if n.startswith("pmcal_")]
-    assert hooks == ["pmcal_criteria", "pmcal_estimators", "pmcal_mechanisms", "pmcal_strategies"]
+    assert hooks == ["pmcal_criteria", "pmcal_estimators", "pmcal_exporters", "pmcal_mechanisms", "pmcal_strategies"]
     for n in hooks:
         doc = getattr(pmcal.hookspecs, n).__doc__
         assert doc and "Returns" in doc
@@ -86,3 +89,22 @@ def test_import_pmcal_imports_no_implementation_module():
     code = "import sys, pmcal; print(sorted(m for m in sys.modules if m.startswith('pmcal.')))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
+
+
+def test_one_version_source():
+    import importlib.metadata
+    import subprocess
+    import sys
+    import tomllib
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    declared = tomllib.loads((root / "pyproject.toml").read_text(encoding="utf-8"))["project"]["version"]
+    assert pmcal.__version__ == importlib.metadata.version("pmcal") == declared
+    out = subprocess.run([sys.executable, "-m", "pmcal", "--version"], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == f"pmcal {declared}"
+    from pmcal_plugins import gough, planar5r
+
+    assert planar5r.__version__ == gough.__version__ == declared
+    cff = (root / "CITATION.cff").read_text(encoding="utf-8")
+    assert f'version: "{declared}"' in cff

@@ -9,9 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +18,7 @@ from .._io import read_measurements, read_parameters, read_setup_header, write_p
 from .._types import NoiseModel
 from ..exceptions import DataError
 from ._choices import add_criterion, add_method, add_strategy
-from ._model_args import add_mechanism_arguments, model_from, sigmas
+from ._model_args import add_mechanism_arguments, add_repeat_tolerance, model_from, provenance_of, sigmas
 from ._setup_args import add_setup_arguments, setup_from
 
 _UNITS = "All quantities are SI units: lengths in metres (m), angles in radians (rad)."
@@ -75,13 +73,18 @@ def register(sub) -> None:
 
     p = sub.add_parser(
         "evaluate",
-        help="predicted positioning error (m) of calibrated parameters; residuals of held-out measurements",
+        help="predicted positioning error (m) of calibrated parameters; accuracy on held-out measurements",
         description="Evaluate a calibrated parameter file: the positioning error its covariance predicts "
-                    "over the usable workspace, and the joint-space residuals of held-out measurements. " + _UNITS,
+                    "over the usable workspace and, on held-out measurements, the joint-space residuals and "
+                    "the pose errors (the pose the model predicts from the measured joint readings against the "
+                    "measured pose: position in m, orientation as the rotation angle in rad; mean, RMS, max, p95), "
+                    "with ISO 9283 pose accuracy AP and repeatability RP of poses visited repeatedly (rows with "
+                    "the same pose_id, or joint readings within --repeat-tol). " + _UNITS,
     )
     add_mechanism_arguments(p, fix=False)
     p.add_argument("--params", required=True, metavar="CALIBRATED.json", help="parameter JSON file")
     p.add_argument("--measurements", metavar="HELD-OUT.csv", help="held-out measurement CSV (SI units)")
+    add_repeat_tolerance(p)
     p.add_argument("--margin", type=float, default=None, metavar="M",
                    help="conditioning margin of the evaluation workspace; default the plugin's")
     p.add_argument("--points", type=int, default=500, metavar="N", help="about N workspace grid points; default 500")
@@ -110,7 +113,8 @@ def cmd_design(args: argparse.Namespace) -> int:
                f"{args.poses_per_leg} poses per leg, seed {args.seed}"
                + (f", nominal {args.nominal}" if args.nominal else "")
                + f"\nq columns: joint commands of the nominal model (pose columns: commanded poses, base frame); {fill}")
-    write_plan(args.output, model, poses, legs, commands, comment=comment)
+    write_plan(args.output, model, poses, legs, commands, comment=comment,
+               provenance=provenance_of(args, model, nominal=args.nominal))
     print(f"wrote {len(poses)} poses to {args.output}")
     return 0
 
@@ -139,7 +143,8 @@ def cmd_identify(args: argparse.Namespace) -> int:
     doc = {"mechanism": model.name, **report.to_dict()}
     covariance = report.full_covariance if report.shared else report.covariance
     write_parameters(args.output, model, report.parameters, covariance=covariance, std=report.std,
-                     extra={"report": doc}, shared=report.shared)
+                     extra={"report": doc}, shared=report.shared,
+                     provenance=provenance_of(args, model, measurements=args.measurements, nominal=args.nominal))
     for o in report.outliers:
         print(f"pmcal identify: warning: {meas.source}, line {o['line']}: probable outlier for leg {o['leg']} "
               f"(joint residual {o['residual']:.3g}, whitened above 4)", file=sys.stderr)
@@ -165,35 +170,34 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
 
 def _plot(directory: str, model, grid, err) -> str | None:
-    try:
-        import matplotlib
+    import importlib.util
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
+    if importlib.util.find_spec("matplotlib") is None:
         print("pmcal evaluate: notice: matplotlib is not installed; skipping --plots", file=sys.stderr)
         return None
-    out = Path(directory)
-    out.mkdir(parents=True, exist_ok=True)
-    fig, ax = plt.subplots(figsize=(6, 5))
-    cols = [i for i, c in enumerate(model.spec.pose) if c.unit == "m"][:2]
-    sc = ax.scatter(grid[:, cols[0]], grid[:, cols[1]], c=err * 1e3, s=12, cmap="viridis")
-    fig.colorbar(sc, ax=ax, label="expected RMS positioning error (mm)")
-    ax.set_xlabel(f"{model.pose_names[cols[0]]} (m)")
-    ax.set_ylabel(f"{model.pose_names[cols[1]]} (m)")
-    ax.set_aspect("equal")
-    ax.set_title(f"{model.name}: expected error over the usable workspace")
-    target = out / "expected_error.png"
-    fd, tmp = tempfile.mkstemp(prefix=".expected_error.", suffix=".png", dir=out)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=120)
-        os.replace(tmp, target)
-    finally:
-        plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    from ..plots import plot_predicted_error_map
+
+    target = Path(directory) / "expected_error.png"
+    plot_predicted_error_map(model, grid, err, target, title=f"{model.name}: expected error over the usable workspace")
     return str(target)
+
+
+def format_accuracy(acc: dict) -> str:
+    """The held-out pose errors and the ISO 9283 table, as text (SI units)."""
+    lines = [f"pose error on held-out poses (predicted from the joint readings vs measured), {acc['poses']} poses:"]
+    for kind, unit in (("position", "m"), ("orientation", "rad")):
+        if kind in acc["calibrated"]:
+            for label in ("calibrated", "nominal"):
+                s = acc[label][kind]
+                lines.append(f"  {kind:11s} {label:10s} mean {s['mean']:.3g}  rms {s['rms']:.3g}  p95 {s['p95']:.3g}  "
+                             f"max {s['max']:.3g} {unit}")
+    iso = acc["iso9283"]
+    if iso["poses"]:
+        lines.append(f"ISO 9283, {len(iso['poses'])} poses visited repeatedly (grouped by {iso['grouping']}):")
+        for cal, nom in zip(iso["poses"], iso["nominal_poses"]):
+            lines.append(f"  pose {cal['pose_id']}: {cal['visits']} visits, AP {cal['AP']:.3g} m (nominal {nom['AP']:.3g} m), "
+                         f"RP {cal['RP']:.3g} m")
+    return "\n".join(lines)
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
@@ -203,7 +207,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     model = model_from(args)
     params, cov = read_parameters(args.params, model)
     meas = read_measurements(args.measurements, model) if args.measurements else None
-    doc = evaluate_parameters(model, params, cov, measurements=meas, margin=args.margin, n=args.points)
+    doc = evaluate_parameters(model, params, cov, measurements=meas, margin=args.margin, n=args.points,
+                              repeat_tolerance=args.repeat_tol)
     doc["params"] = args.params
     if args.plots:
         if cov is None:
@@ -226,6 +231,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
               f"max {held['max']:.3g} {held['unit']} (nominal model rms {held['nominal_rms']:.3g})")
         for leg in held["legs"]:
             print(f"  leg {leg['leg']}: rms {leg['rms']:.3g}, max {leg['max']:.3g} {leg['unit']}")
+        print(format_accuracy(doc["accuracy"]))
     for p in doc.get("plots", []):
         print(f"wrote {p}")
     return 0

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+from typing import Any
 
 from .._machine import Machine, read_machine
 from .._model import KinematicModel
@@ -37,6 +38,13 @@ def machine_from(args: argparse.Namespace) -> Machine | None:
     return args._machine
 
 
+def add_repeat_tolerance(p: argparse.ArgumentParser) -> None:
+    """``--repeat-tol S``: group held-out rows without ``pose_id`` into repeated visits (ISO 9283)."""
+    p.add_argument("--repeat-tol", type=float, default=None, metavar="S",
+                   help="without a pose_id column: rows whose joint readings agree within S (rad or m) are repeated "
+                        "visits of one commanded pose (ISO 9283 AP and RP); default: only pose_id groups visits")
+
+
 def model_from(args: argparse.Namespace) -> KinematicModel:
     """The mechanism's model (the ``--machine`` file's spec if given), with the ``--fix`` parameters held fixed."""
     machine = machine_from(args)
@@ -66,3 +74,11 @@ def sigmas(text: str, option: str, model: KinematicModel, *, positive: bool = Fa
         raise DataError(f"{option} {text!r}: give one standard deviation {sign} for every pose coordinate or "
                         f"{model.n_pose} comma-separated ones, for {units} (SI units)")
     return values[0] if len(values) == 1 else values
+
+
+def provenance_of(args: argparse.Namespace, model: KinematicModel, **inputs: str | None) -> dict[str, Any]:
+    """The provenance record of a file a command writes: its command line and input files by role."""
+    from .._provenance import input_digests, provenance
+
+    files = [(role.replace("_", " "), path) for role, path in inputs.items() if path is not None]
+    return provenance(model, inputs=input_digests(files), command=getattr(args, "argv", None))

@@ -24,7 +24,7 @@ from .._strategies import STRATEGIES as STRATEGY_TABLE
 from .._types import NoiseModel
 from ..exceptions import DataError
 from ._choices import add_criterion, add_method, add_strategy
-from ._model_args import add_mechanism_arguments, model_from, sigmas
+from ._model_args import add_mechanism_arguments, model_from, provenance_of, sigmas
 from ._setup_args import add_setup_arguments, setup_from
 
 if TYPE_CHECKING:  # pragma: no cover - the orchestrator is imported by the commands that run it (fast start-up)
@@ -275,10 +275,12 @@ def _plots(model: KinematicModel, results: dict[str, CalibrationResult], out: Pa
     from .. import plots
 
     out.mkdir(parents=True, exist_ok=True)
-    paths = [plots.plot_parameter_errors(results, out / "parameter_errors.png")]
+    paths = [out / "parameter_errors.png"]
+    plots.plot_parameter_errors(results, paths[0])
     for name, res in results.items():
         if res.real is not None:
-            paths.append(plots.plot_error_map(model, res, out / f"error_map_{name}.png"))
+            paths.append(out / f"error_map_{name}.png")
+            plots.plot_error_map(model, res, paths[-1])
     return [str(p) for p in paths]
 
 
@@ -316,7 +318,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         res = results[strategies[0]]
         write_measurements(args.write_measurements, model, res.measurements, setup=setup,
                            comment=f"simulated by pmcal simulate {model.name}: strategy {strategies[0]}, seed {args.seed}, "
-                                   f"real parameters {real_info.get('source', 'embedded')}")
+                                   f"real parameters {real_info.get('source', 'embedded')}",
+                           provenance=provenance_of(args, model))
         written = [*figures, str(args.write_measurements)]
     else:
         written = figures

@@ -39,7 +39,7 @@ import pmcal
 from pmcal import Coordinate, FamilyParameter, LegData, MechanismFamily, MechanismSpec, NoiseModel
 from pmcal.legs import rr_dyad
 
-__version__ = "0.1.0"
+__version__ = pmcal.__version__  # one version source: the pmcal distribution that ships the plugin
 
 x, y = sympy.symbols("x y", real=True)
 q = sympy.Symbol("q", real=True)

@@ -71,7 +71,7 @@ Measurement noise (the defaults of :attr:`SPEC.noise`)
 
 Usable workspace
 ----------------
-:class:`~pmcal_gough.GoughWorkspace`: the box ``|x|, |y| <= 0.1`` m,
+:class:`~pmcal_plugins.gough.GoughWorkspace`: the box ``|x|, |y| <= 0.1`` m,
 ``|z - Z0| <= 0.08`` m, ``|a|, |b|, |c| <= 0.25`` rad, restricted to poses with every leg
 length within its limits (the joint limits), the homogenised conditioning index (orientation columns of ``dq/dr``
 divided by ``R_PLATFORM``) at least the margin, and the assembly mode of the neutral pose.
@@ -94,14 +94,16 @@ from pmcal import Coordinate, FamilyParameter, MechanismFamily, MechanismSpec, N
 from pmcal.geometry import rotation_rpy as rotation
 from pmcal.legs import distance_leg, symmetric_legs
 
+from ._linuxcnc import LinuxCNCExporter
 from ._workspace import GoughWorkspace
 
-__version__ = "0.1.0"
+__version__ = pmcal.__version__  # one version source: the pmcal distribution that ships the plugin
 
 __all__ = [
     "SPEC",
     "make_spec",
     "GoughWorkspace",
+    "LinuxCNCExporter",
     "rotation",
     "workspace",
     "HOME",
@@ -300,6 +302,7 @@ def make_spec(gain: bool = False, *, base_radius: float = R_BASE, platform_radiu
         idle_freedoms=0,
         characteristic_length=float(platform_radius),
         setup=SETUP,
+        orientation_convention="xyz",  # R = Rz(c) Ry(b) Rx(a): extrinsic rotations about x, y, z
         extras={
             "orientation": (
                 "R = Rz(c) Ry(b) Rx(a): roll a, pitch b, yaw c (rad) about the fixed base axes; "
@@ -319,7 +322,7 @@ def make_spec(gain: bool = False, *, base_radius: float = R_BASE, platform_radiu
             "characteristic_length": float(platform_radius),
             "noise": "position 1e-5 m (laser tracker), orientation 1e-4 rad (6-DOF probe), "
             "leg length 1e-6 m (linear encoder)",
-            "real_parameters": "nominal + fixed draws of sigma 1 mm (pmcal_gough.DISTURBANCES)"
+            "real_parameters": "nominal + fixed draws of sigma 1 mm (pmcal_plugins.gough.DISTURBANCES)"
             + (" and sigma 5e-4 on g (GAIN_DISTURBANCES)" if gain else ""),
         },
         family=family,
@@ -344,6 +347,8 @@ def _member_gain(**values: float) -> MechanismSpec:
 
 
 SPEC = make_spec()
+#: The ``linuxcnc`` exporter (one instance, so registering it twice is no conflict).
+LINUXCNC = LinuxCNCExporter()
 
 #: Nominal parameters of legs "1".."6" without gain: Ax, Ay, Az, Bx, By, Bz, rho0 (m).
 NOMINAL_GEOMETRY: dict[str, dict[str, float]] = {d.name: dict(d.nominal) for d in SPEC.legs}
@@ -353,3 +358,9 @@ NOMINAL_GEOMETRY: dict[str, dict[str, float]] = {d.name: dict(d.nominal) for d i
 def pmcal_mechanisms() -> list[MechanismSpec]:
     """The Gough-Stewart platform (without encoder gains)."""
     return [SPEC]
+
+
+@pmcal.hookimpl
+def pmcal_exporters() -> list[pmcal.Exporter]:
+    """The ``linuxcnc`` export format (LinuxCNC genhexkins HAL settings)."""
+    return [LINUXCNC]
