@@ -54,9 +54,9 @@ numpydoc_class_members_toctree = False
 # PR01 (every parameter documented) is left out because the dataclasses document their fields as
 # Attributes. The build fails on any other finding.
 numpydoc_validation_checks = {"all", "EX01", "SA01", "ES01", "PR01", "PR04", "PR07", "RT03", "GL02", "SS05"}
-# Not validated yet: the modules other branches are reworking in parallel (the kinematic model,
-# the workspaces, the orchestrator, the simulation, identification), whose Returns sections come
-# with those branches; dunder methods; class attributes documented by a comment.
+# Not validated yet (their methods' Returns sections are still to be written): the kinematic
+# model, the workspaces, the orchestrator, the simulation, identification's results; dunder
+# methods; class attributes documented by a comment.
 numpydoc_validation_exclude = {
     r"^pmcal\.KinematicModel\.",
     r"^pmcal\.(BoxWorkspace|DiscWorkspace|Workspace|WorkspaceContext)\.",
@@ -64,7 +64,7 @@ numpydoc_validation_exclude = {
     r"^pmcal\.(CalibrationProtocol|VirtualMechanism|LegIdentifier|SerialExecutor)\.",
     r"^pmcal\.(CalibrationResult|IdentificationResult|IdentifiabilityReport|MonteCarloResult)\.",
     r"\.__\w+__$",
-    r"\.pooled_variant$",
+    r"\.(pooled|coupled)_variant$",
 }
 numpydoc_xref_param_type = False
 

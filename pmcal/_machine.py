@@ -245,13 +245,23 @@ class Machine:
     family: Mapping[str, float] | None = None
 
     def model(self) -> KinematicModel:
-        """The numeric model of :attr:`spec` (built once per spec and cached)."""
+        """The numeric model of :attr:`spec` (built once per spec and cached).
+
+        Returns
+        -------
+        KinematicModel
+        """
         from ._registry import build_model
 
         return build_model(self.spec)
 
     def to_dict(self) -> dict[str, Any]:
-        """The resolved machine, JSON-ready (SI units), as ``pmcal info --machine --json`` shows it."""
+        """The resolved machine, JSON-ready (SI units), as ``pmcal info --machine --json`` shows it.
+
+        Returns
+        -------
+        dict
+        """
         spec = self.spec
         pose = np.asarray(spec.noise.pose, float)
         legs = {}
@@ -701,6 +711,11 @@ def machine_template(mechanism: str | MechanismSpec) -> str:
     ----------
     mechanism : str or MechanismSpec
         A registered name, or a spec.
+
+    Returns
+    -------
+    str
+        The TOML text, every quantity in SI units (m, rad).
     """
     if isinstance(mechanism, str):
         from ._registry import get_mechanism

@@ -114,7 +114,13 @@ class MeasurementSetup:
             self.sensor is None or not np.any(np.asarray(self.sensor.pose, float)))
 
     def describe(self) -> dict[str, Any]:
-        """JSON-ready description (SI units)."""
+        """JSON-ready description (SI units).
+
+        Returns
+        -------
+        dict
+            ``measure``, ``units``, ``sensor_frame`` and, for positions, ``targets``.
+        """
         out: dict[str, Any] = {"measure": self.measure, "units": "SI (m, rad)"}
         out["sensor_frame"] = None if self.sensor is None else {
             "pose": list(map(float, self.sensor.pose)), "identified": bool(self.identify_sensor)}
@@ -124,7 +130,12 @@ class MeasurementSetup:
         return out
 
     def text(self) -> str:
-        """One line for file headers and ``pmcal info``."""
+        """One line for file headers and ``pmcal info``.
+
+        Returns
+        -------
+        str
+        """
         what = "the platform frame's pose" if self.measure == "pose" else (
             f"the positions of {len(self.targets)} target(s) " + ", ".join(t.name for t in self.targets))
         frame = "the base frame" if self.sensor is None else (

@@ -123,8 +123,7 @@ class Strategy(ABC):
     label: ClassVar[str] = ""
     #: The name of the variant that reads every encoder at every pose (``--pooled``), if any.
     pooled_variant: ClassVar[str | None] = None
-    #: The name of the variant that identifies parameters shared by the legs (a sensor frame,
-    #: target offsets), if the strategy cannot itself; ``None`` when it can.
+    #: The variant that identifies the legs' shared parameters (``None``: this one can).
     coupled_variant: ClassVar[str | None] = None
     #: Whether its identification problems take the shared parameters (one problem for every leg).
     couples_legs: ClassVar[bool] = False
@@ -255,7 +254,7 @@ class DivideAndConquer(Strategy):
     label = "divide and conquer"
     description = "per-leg pose designs; each leg identified alone from its own poses (the paper)"
     pooled_variant = "pooled-divide-and-conquer"
-    coupled_variant: ClassVar[str | None] = "coupled-divide-and-conquer"
+    coupled_variant = "coupled-divide-and-conquer"
     reads_every_encoder = False
     rows_text = "its own and common ones"
 
@@ -380,7 +379,7 @@ class CoupledDivideAndConquer(DivideAndConquer):
     label = "coupled divide and conquer"
     description = "per-leg designs, each row its own leg's reading; legs and shared parameters in one Schur-coupled solve"
     pooled_variant = "pooled-coupled-divide-and-conquer"
-    coupled_variant: ClassVar[str | None] = None
+    coupled_variant = None
     couples_legs = True
     sequential_designs = True
     #: Which readings a row uses (:class:`Subproblem` ``reads``).

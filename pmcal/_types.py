@@ -387,6 +387,11 @@ class MechanismFamily:
     def spec(self, **values: float) -> MechanismSpec:
         """The member with ``values`` replacing this member's (the others unchanged).
 
+        Returns
+        -------
+        MechanismSpec
+            The plugin's spec for those family parameters.
+
         Raises
         ------
         SpecError

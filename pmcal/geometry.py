@@ -52,19 +52,36 @@ def rotation_x(t, module=sympy):
     t : sympy.Expr or array_like
     module : module, optional
         ``sympy`` (default) or ``numpy``.
+
+    Returns
+    -------
+    sympy.Matrix or ndarray
+        The 3 x 3 rotation matrix (with numpy, an array of shape ``(..., 3, 3)``).
     """
     c, s, one, zero = _cs(t, module)
     return _matrix([[one, zero, zero], [zero, c, -s], [zero, s, c]], module)
 
 
 def rotation_y(t, module=sympy):
-    """``Ry(t)``: rotation by ``t`` (rad) about the y axis (parameters as :func:`rotation_x`)."""
+    """``Ry(t)``: rotation by ``t`` (rad) about the y axis (parameters as :func:`rotation_x`).
+
+    Returns
+    -------
+    sympy.Matrix or ndarray
+        The 3 x 3 rotation matrix (with numpy, an array of shape ``(..., 3, 3)``).
+    """
     c, s, one, zero = _cs(t, module)
     return _matrix([[c, zero, s], [zero, one, zero], [-s, zero, c]], module)
 
 
 def rotation_z(t, module=sympy):
-    """``Rz(t)``: rotation by ``t`` (rad) about the z axis (parameters as :func:`rotation_x`)."""
+    """``Rz(t)``: rotation by ``t`` (rad) about the z axis (parameters as :func:`rotation_x`).
+
+    Returns
+    -------
+    sympy.Matrix or ndarray
+        The 3 x 3 rotation matrix (with numpy, an array of shape ``(..., 3, 3)``).
+    """
     c, s, one, zero = _cs(t, module)
     return _matrix([[c, -s, zero], [s, c, zero], [zero, zero, one]], module)
 
@@ -79,6 +96,11 @@ def rotation_rpy(a, b, c, module=sympy):
     module : module, optional
         ``sympy`` (default) for a 3 x 3 ``sympy.Matrix``, or ``numpy`` for an array of shape
         ``(..., 3, 3)``.
+
+    Returns
+    -------
+    sympy.Matrix or ndarray
+        The rotation matrix taking platform-frame vectors to the base frame.
     """
     ca, sa = module.cos(a), module.sin(a)
     cb, sb = module.cos(b), module.sin(b)
@@ -99,6 +121,11 @@ def rotation_2d(t, module=sympy):
     t : sympy.Expr or array_like
     module : module, optional
         ``sympy`` (default) for a 2 x 2 ``sympy.Matrix``, or ``numpy`` for ``(..., 2, 2)``.
+
+    Returns
+    -------
+    sympy.Matrix or ndarray
+        The 2 x 2 rotation matrix.
     """
     c, s = module.cos(t), module.sin(t)
     return _matrix([[c, -s], [s, c]], module)

@@ -144,6 +144,11 @@ def cable_leg(pose: Sequence[Coordinate], *, rotation=None, anchor: str = "A", p
     radius. The constraint and its closed-form inverse are those of :func:`distance_leg` (a taut
     cable is a straight segment); the other parameters are as there. pmcal does not model cable
     tension: give such a mechanism a fixed workspace (see the plugin guide).
+
+    Returns
+    -------
+    LegTemplate
+        The leg's template (symbols, constraint, closed-form inverse kinematics).
     """
     return distance_leg(pose, rotation=rotation, anchor=anchor, point=point, offset=offset, gain=drum,
                         gain_unit="m/rad", joint=joint, joint_unit="rad", chain=chain, branch=branch,
@@ -163,6 +168,11 @@ def rr_dyad(pose: Sequence[Coordinate], *, rotation=None, anchor: str = "A", poi
     The two IK branches are named for a mechanism symmetric about the axis ``x = 0``:
     ``"elbows out"``, the elbow on the far side of the line ``A -> t`` from the axis, and
     ``"elbows in"``. Parameters: ``l, L, Ax, Ay, (Bx, By), k, gamma`` (m, m, m, m, (m, m), 1, rad).
+
+    Returns
+    -------
+    LegTemplate
+        The leg's template (symbols, constraint, both IK branches).
     """
     dim = _dimension(pose, rotation)
     tip, tip_params = _tip(pose, rotation, point, "R", dim)
@@ -224,7 +234,7 @@ def symmetric_legs(leg: LegTemplate, n: int, *, base_radius: float, platform_rad
     base_radius, platform_radius : float
         Radii (m) of the circles; without ``platform_radius`` the template has no platform joint.
     base_height : float
-        z (m) of the base joints when the template has ``<anchor>z``.
+        The z (m) of the base joints when the template has ``<anchor>z``.
     values : mapping, optional
         Every other parameter's nominal value: one number for every leg, or one per leg.
     offsets : sequence of sequence of float, optional
