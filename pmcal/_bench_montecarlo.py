@@ -162,20 +162,21 @@ def compare_statistics(mc, hand: dict) -> float:
 def bench_monte_carlo(quick: bool = False, seed: int = 0) -> dict:
     """``monte_carlo`` on the 5R (both strategies, workspace RMS on 400 points) vs :func:`numpy_study`."""
     from ._bench_design import _slower
-    from ._montecarlo import monte_carlo
-    from ._pipeline import COMPARED, CalibrationProtocol
+    from ._montecarlo import _prepare, _run_trials
+    from ._pipeline import COMPARED
     from ._registry import build_model
 
     model = build_model("planar-5r")
-    ws = model.workspace()
     trials = 200 if quick else 2000
     n_grid = 400
-    protos = {s: CalibrationProtocol(model, strategy=s, seed=seed) for s in COMPARED}
-    t0 = time.perf_counter()
-    plans = {s: p.plan() for s, p in protos.items()}
+    t0 = time.perf_counter()  # what monte_carlo does once: the designs, the grid, the truths
+    study = _prepare(model, seed=seed, strategies=COMPARED, poses_per_leg=18, noise=None, real=None, real_sigma=None,
+                     weighted=False, pooled=False, criterion="O1", margin=None, method="gauss-newton", evaluate=True,
+                     n_grid=n_grid, n_candidates=2000, setup=None)
     t_plan = time.perf_counter() - t0
+    plans, protos = study["plans"], study["protocols"]
     streams = {s: p.strategy.stream for s, p in protos.items()}
-    grid = ws.grid(n_grid)
+    grid = study["grid"]
     noise = model.spec.noise
     real = model.default_real or model.nominal
     reps = 1 if quick else 3
@@ -183,7 +184,7 @@ def bench_monte_carlo(quick: bool = False, seed: int = 0) -> dict:
     mc = hand = None
     for _ in range(reps):  # interleaved, best of each
         t0 = time.perf_counter()
-        mc = monte_carlo(model, trials=trials, seed=seed, evaluate=True, n_grid=n_grid)
+        mc = _run_trials(model, study, trials)
         t_pm = min(t_pm, time.perf_counter() - t0)
         t0 = time.perf_counter()
         hand = numpy_study(plans, streams, model.nominal.array, real.array, grid, trials, seed,
@@ -191,13 +192,13 @@ def bench_monte_carlo(quick: bool = False, seed: int = 0) -> dict:
         t_np = min(t_np, time.perf_counter() - t0)
     assert mc is not None and hand is not None
     diff = compare_statistics(mc, hand)
-    per_pm = (t_pm - t_plan) / trials
+    per_pm = t_pm / trials
     per_np = t_np / trials
     slower = _slower(per_pm, per_np, " per trial")
     detail = (
         f"5R, both strategies, {trials} trials, 18 poses per leg, workspace RMS on {len(grid)} grid points: "
-        f"pmcal monte_carlo {t_pm:.2f} s including its designs ({t_plan:.2f} s, timed apart), "
-        f"{per_pm * 1e3:.3f} ms per trial net of the designs; hand-written batched numpy study on the same "
+        f"pmcal monte_carlo's trials {t_pm:.2f} s = {per_pm * 1e3:.3f} ms per trial (its designs, made once "
+        f"before the trials as monte_carlo makes them, {t_plan:.2f} s apart); hand-written batched numpy study on the same "
         f"designs and noise streams (analytic Jacobian, batched Gauss-Newton, sandwich covariance, same grid) "
         f"{t_np:.2f} s = {per_np * 1e3:.3f} ms per trial; ratio per trial{slower}; statistics equal to 1e-9: "
         f"{diff <= 1e-9} (max relative difference of errors, reported std, CRB and workspace RMS {diff:.1e})"

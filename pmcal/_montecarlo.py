@@ -373,6 +373,15 @@ def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
     """
     if int(trials) < 2:
         raise DataError(f"a Monte Carlo study needs at least 2 trials, got {trials}")
+    study = _prepare(model, seed=seed, strategies=strategies, poses_per_leg=poses_per_leg, noise=noise, real=real,
+                     real_sigma=real_sigma, weighted=weighted, pooled=pooled, criterion=criterion, margin=margin,
+                     method=method, evaluate=evaluate, n_grid=n_grid, n_candidates=n_candidates, setup=setup)
+    return _run_trials(model, study, trials, executor=executor, chunk_size=chunk_size, progress=progress)
+
+
+def _prepare(model: KinematicModel, *, seed, strategies, poses_per_leg, noise, real, real_sigma, weighted, pooled,
+             criterion, margin, method, evaluate, n_grid, n_candidates, setup) -> dict:
+    """Everything a study does once: the protocols, their designs (plans), the grid and the truths."""
     noise = noise or model.spec.noise
     protocols: dict[str, CalibrationProtocol] = {}
     for s in strategies:
@@ -386,6 +395,18 @@ def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
     grid = proto.workspace.grid(n_grid) if evaluate else None
     cfg = {"seed": seed, "noise": noise, "real_sigma": real_sigma, "real": real or model.default_real or model.nominal}
     cfg["truth"] = {} if real_sigma else _truths(model, {k: p for k, p in protocols.items() if not p.coupled}, plans, cfg)
+    settings = {"poses_per_leg": poses_per_leg, "weighted": weighted, "pooled": pooled, "criterion": criterion,
+                "method": proto.method, "noise": {"pose": noise.pose, "joint": noise.joint}, "real_sigma": real_sigma,
+                "grid_points": 0 if grid is None else int(len(grid)), "batched": proto.estimator.batched}
+    return {"protocols": protocols, "plans": plans, "grid": grid, "cfg": cfg, "seed": seed, "evaluate": evaluate,
+            "settings": settings}
+
+
+def _run_trials(model: KinematicModel, study: dict, trials: int, *, executor=None, chunk_size: int | None = None,
+                progress: bool = False) -> MonteCarloResult:
+    """The trials of a prepared study (:func:`_prepare`), in chunks through the executor."""
+    protocols, plans, grid, cfg = study["protocols"], study["plans"], study["grid"], study["cfg"]
+    evaluate = study["evaluate"]
     # the chunks do not depend on the executor, so every executor computes the same arrays
     executor = executor or SerialExecutor()
     size = int(chunk_size or 100)
@@ -405,12 +426,10 @@ def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
         out[s] = StrategyStatistics(s, err, std, parts[0][s][2], rms, conv, len(plans[s].poses), rot,
                                     np.concatenate([p[s][6] for p in parts]), np.concatenate([p[s][7] for p in parts]),
                                     parts[0][s][8], protocols[s].shared.names)
-    settings = {"poses_per_leg": poses_per_leg, "weighted": weighted, "pooled": pooled, "criterion": criterion,
-                "method": proto.method, "noise": {"pose": noise.pose, "joint": noise.joint}, "real_sigma": real_sigma,
-                "grid_points": 0 if grid is None else int(len(grid)), "batched": proto.estimator.batched,
-                "chunk_size": size}
+    proto = next(reversed(protocols.values()))
+    settings = {**study["settings"], "chunk_size": size}
     held = tuple(h for p in protocols.values() if p.gauge is not None for h in p.gauge.held if "." in h
                  and h.split(".", 1)[0] in model.legs)
     settings["setup"] = proto.setup.describe()
-    return MonteCarloResult(model.name, trials, seed, out, model.parameter_names, model.legs, settings,
+    return MonteCarloResult(model.name, trials, study["seed"], out, model.parameter_names, model.legs, settings,
                             tuple(model.fixed), tuple(dict.fromkeys(held)))

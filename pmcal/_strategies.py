@@ -254,7 +254,7 @@ class DivideAndConquer(Strategy):
     label = "divide and conquer"
     description = "per-leg pose designs; each leg identified alone from its own poses (the paper)"
     pooled_variant = "pooled-divide-and-conquer"
-    coupled_variant = "coupled-divide-and-conquer"
+    coupled_variant: ClassVar[str | None] = "coupled-divide-and-conquer"
     reads_every_encoder = False
     rows_text = "its own and common ones"
 
