@@ -42,9 +42,10 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     ),
     "._simulation": ("VirtualMechanism", "disturbed_parameters",),
     "._strategies": (
-        "STRATEGIES", "DesignTask", "DivideAndConquer", "PooledDivideAndConquer", "Strategy", "Subproblem",
-        "Traditional", "get_strategy", "register_strategy",
+        "STRATEGIES", "DesignTask", "DivideAndConquer", "PooledDivideAndConquer", "JointDivideAndConquer", "Strategy",
+        "Subproblem", "Traditional", "get_strategy", "register_strategy",
     ),
+    "._protocols": ("PROTOCOLS", "Protocol", "register_protocol"),
     "._structure": ("mechanism_graph", "mobility",),
     "._types": ("Coordinate", "IKBranch", "Joint", "LegData", "LegTemplate", "MechanismSpec", "NoiseModel", "Parameter",
                 "FamilyParameter", "MechanismFamily",),
@@ -133,6 +134,7 @@ if TYPE_CHECKING:  # pragma: no cover
         Plan,
         SerialExecutor,
     )
+    from ._protocols import PROTOCOLS, Protocol, register_protocol
     from ._registry import (
         PluginFailure,
         PluginInfo,
@@ -149,6 +151,7 @@ if TYPE_CHECKING:  # pragma: no cover
         STRATEGIES,
         DesignTask,
         DivideAndConquer,
+        JointDivideAndConquer,
         PooledDivideAndConquer,
         Strategy,
         Subproblem,
@@ -285,6 +288,10 @@ __all__ = [
     "Subproblem",
     "DivideAndConquer",
     "PooledDivideAndConquer",
+    "JointDivideAndConquer",
+    "PROTOCOLS",
+    "Protocol",
+    "register_protocol",
     "Traditional",
     "STRATEGIES",
     "get_strategy",

@@ -37,13 +37,20 @@ from ._parameters import ParameterSet
 from ._rotations import orientation_error, wrap_angle
 from .exceptions import ConvergenceError, DataError
 
-__all__ = ["error_statistics", "pose_errors", "repeat_groups", "iso9283", "held_out_accuracy"]
+__all__ = ["error_statistics", "pose_errors", "repeat_groups", "iso9283", "held_out_accuracy", "held_out_summary",
+           "held_out_rms", "HELD_OUT_POSES"]
+
+#: Fresh poses a simulated calibration is checked on (``simulate``, ``compare``): drawn uniformly
+#: in the usable workspace, measured with the study's noise, never used to identify.
+HELD_OUT_POSES = 50
+_DEFINITION = ("predicted pose = forward kinematics of the measured joint readings; error = distance to the "
+               "measured pose (position, m) and rotation angle between them (orientation, rad)")
 
 logger = logging.getLogger(__name__)
 
 
 def _where(meas: Measurements, row: int) -> str:
-    return f"{meas.source}, line {int(meas.lines[row])}" if meas.lines is not None else f"{meas.source}, row {row}"
+    return meas.where(row)
 
 
 def _columns(model: KinematicModel, unit: str) -> np.ndarray:
@@ -225,6 +232,62 @@ def _summary(errors: dict[str, np.ndarray]) -> dict[str, Any]:
     return out
 
 
+def held_out_summary(model: KinematicModel, params: ParameterSet, measurements: Measurements, *,
+                     nominal: ParameterSet | None = None) -> dict[str, Any]:
+    """The pose errors of held-out measurements, summarised (no per-row list, no ISO 9283).
+
+    Parameters
+    ----------
+    model : KinematicModel
+    params : ParameterSet
+        Calibrated parameters.
+    measurements : Measurements
+        Held out: not used to identify ``params``.
+    nominal : ParameterSet, optional
+        The model to compare with; default the plugin's nominal parameters.
+
+    Returns
+    -------
+    dict
+        JSON-ready: ``source``, ``poses``, ``units``, ``definition``, ``calibrated`` and
+        ``nominal`` (each ``position`` and, with angles, ``orientation``: ``mean``, ``rms``,
+        ``max``, ``p95``).
+    """
+    nominal = model.nominal if nominal is None else nominal
+    return {"source": measurements.source, "poses": int(len(measurements)), "units": "SI (m, rad)",
+            "definition": _DEFINITION,
+            "calibrated": _summary(pose_errors(model, params, measurements, "calibrated")),
+            "nominal": _summary(pose_errors(model, nominal, measurements, "nominal"))}
+
+
+def held_out_rms(model: KinematicModel, estimates: np.ndarray, poses: np.ndarray, joints: np.ndarray) -> np.ndarray:
+    """RMS position error (m) on held-out measured poses of many calibrations, one per trial.
+
+    Parameters
+    ----------
+    model : KinematicModel
+    estimates : ndarray, shape (T, n_legs, n_params)
+        Each trial's calibrated parameters.
+    poses, joints : ndarray, shapes (T, H, m) and (T, H, n_legs)
+        Each trial's held-out measured poses and joint readings.
+
+    Returns
+    -------
+    ndarray, shape (T,)
+        NaN for a trial whose model finds no pose near a measured one.
+    """
+    pos = _columns(model, "m")
+    out = np.full(estimates.shape[0], np.nan)
+    for t in range(estimates.shape[0]):
+        params = ParameterSet(model.legs, model.parameter_names, estimates[t])
+        try:
+            predicted = model.forward(joints[t], params, seed=poses[t])
+        except ConvergenceError:
+            continue
+        out[t] = float(np.sqrt(np.mean(np.sum((predicted[:, pos] - poses[t][:, pos]) ** 2, axis=1))))
+    return out
+
+
 def held_out_accuracy(model: KinematicModel, params: ParameterSet, measurements: Measurements, *,
                       nominal: ParameterSet | None = None, repeat_tolerance: float | None = None) -> dict[str, Any]:
     """Pose errors on held-out measurements and ISO 9283 AP/RP of their repeated poses.
@@ -271,8 +334,7 @@ def held_out_accuracy(model: KinematicModel, params: ParameterSet, measurements:
         "source": measurements.source,
         "poses": int(len(measurements)),
         "units": "SI (m, rad)",
-        "definition": "predicted pose = forward kinematics of the measured joint readings; error = distance to the "
-                      "measured pose (position, m) and rotation angle between them (orientation, rad)",
+        "definition": _DEFINITION,
         "calibrated": _summary(cal),
         "nominal": _summary(nom),
         "rows": rows,

@@ -41,6 +41,9 @@ class Measurements:
         measurement file): rows with the same non-empty label are repeated visits of one
         commanded pose, as ISO 9283 accuracy and repeatability need; ``""`` for a row that is
         no repeat.
+    files : ndarray of str, shape (N,), optional
+        Per row, the file it was read from, when the rows come from several files
+        (:meth:`concatenate`); messages then name each row's own file.
     """
 
     poses: np.ndarray
@@ -51,6 +54,7 @@ class Measurements:
     targets: np.ndarray | None = field(default=None)
     frame: str = "base"
     pose_id: np.ndarray | None = field(default=None)
+    files: np.ndarray | None = field(default=None)
 
     def __post_init__(self):
         p = np.asarray(self.poses, float)
@@ -60,6 +64,9 @@ class Measurements:
             raise DataError(
                 f"{self.source}: inconsistent measurement shapes poses {p.shape}, joints {j.shape}, leg {g.shape}"
             )
+        if self.files is not None:
+            object.__setattr__(self, "files", np.array([str(v) for v in np.asarray(self.files, object).reshape(-1)],
+                                                       dtype=object))
         checks = [("pose", p), ("joint reading", j)]
         if self.targets is not None:
             t = np.asarray(self.targets, float)
@@ -73,8 +80,7 @@ class Measurements:
             bad = np.argwhere(~np.isfinite(arr))
             if bad.size:
                 i = int(bad[0][0])
-                where = f"line {int(self.lines[i])}" if self.lines is not None else f"row {i}"
-                raise DataError(f"{self.source}, {where}: {name} value {arr[tuple(bad[0])]} is not finite")
+                raise DataError(f"{self.where(i)}: {name} value {arr[tuple(bad[0])]} is not finite")
         object.__setattr__(self, "poses", p)
         object.__setattr__(self, "joints", j)
         object.__setattr__(self, "leg", g)
@@ -83,6 +89,16 @@ class Measurements:
             if ids.shape != (p.shape[0],):
                 raise DataError(f"{self.source}: {ids.shape[0]} pose ids for {p.shape[0]} measured poses")
             object.__setattr__(self, "pose_id", ids)
+
+    def where(self, row: int) -> str:
+        """``"file, line N"`` (or ``"source, row N"``) of a row, for messages.
+
+        Returns
+        -------
+        str
+        """
+        source = str(self.files[row]) if self.files is not None else self.source
+        return f"{source}, line {int(self.lines[row])}" if self.lines is not None else f"{source}, row {row}"
 
     def __len__(self) -> int:
         return self.poses.shape[0]
@@ -118,6 +134,7 @@ class Measurements:
             None if self.lines is None else self.lines[rows],
             None if self.targets is None else self.targets[rows], self.frame,
             None if self.pose_id is None else self.pose_id[rows],
+            None if self.files is None else self.files[rows],
         )
 
     @staticmethod
@@ -136,15 +153,23 @@ class Measurements:
         ids = None
         if any(p.pose_id is not None for p in parts):
             ids = np.concatenate([p.pose_id if p.pose_id is not None else np.full(len(p), "", object) for p in parts])
+        sources = list(dict.fromkeys(p.source for p in parts))
+        files = None
+        if len(sources) > 1 or any(p.files is not None for p in parts):
+            files = np.concatenate([p.files if p.files is not None else np.full(len(p), p.source, object) for p in parts])
+        if len({p.frame for p in parts}) > 1 or len({p.targets is None for p in parts}) > 1:
+            raise DataError(f"cannot join measurements of different setups: {', '.join(sources)} (poses in "
+                            f"{' and '.join(sorted({p.frame for p in parts}))} frames, or poses and target positions)")
         return Measurements(
             np.vstack([p.poses for p in parts]),
             np.vstack([p.joints for p in parts]),
             np.concatenate([p.leg for p in parts]),
-            parts[0].source,
+            " + ".join(sources),
             lines,
             targets,
             parts[0].frame,
             ids,
+            files,
         )
 
     def to_dataframe(self, model):

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from ._accuracy import HELD_OUT_POSES, held_out_rms
 from ._estimators import Estimator
 from ._evaluation import batch_positioning_rms, orientation_columns
 from ._measurements import Measurements
@@ -20,9 +21,10 @@ from ._model import KinematicModel
 from ._parameters import ParameterSet
 from ._pipeline import COMPARED, CalibrationProtocol, Plan, SerialExecutor, _stream
 from ._progress import Progress
+from ._protocols import Protocol, study_entry
 from ._setup import MeasurementSetup
 from ._simulation import VirtualMechanism, disturbed_parameters
-from ._strategies import Strategy, get_strategy
+from ._strategies import Strategy
 from ._threads import small_problems
 from ._types import NoiseModel
 from .exceptions import DataError
@@ -69,6 +71,7 @@ class StrategyStatistics:
     shared_reported_std: np.ndarray = field(default_factory=lambda: np.empty((0, 0)))
     shared_crb_std: np.ndarray = field(default_factory=lambda: np.empty(0))
     shared_names: tuple[str, ...] = ()
+    held_out_rms: np.ndarray = field(default_factory=lambda: np.empty(0))
 
     @property
     def error_std(self) -> np.ndarray:
@@ -107,6 +110,9 @@ class MonteCarloResult:
         Parameters held at their nominal values in every leg (``model.fixed``).
     held : tuple of str
         Leg parameters (``"1.Ax"``) held at their nominal values to fix a measurement setup's gauge.
+    bounds : dict
+        Per strategy, with ``bound=True``: :meth:`CalibrationProtocol.accuracy_bound` of its
+        design (the Cramér-Rao bound of its poses and of a continuous optimal design).
     """
 
     mechanism: str
@@ -118,6 +124,7 @@ class MonteCarloResult:
     settings: dict = field(default_factory=dict)
     fixed: tuple[str, ...] = ()
     held: tuple[str, ...] = ()
+    bounds: dict[str, dict] = field(default_factory=dict)
 
     def free_mask(self) -> np.ndarray:
         """Boolean ``(n_legs, n_params)``: the parameters estimated (not fixed nor held)."""
@@ -167,11 +174,19 @@ class MonteCarloResult:
             if st.rms_after.size:
                 entry["rms_after"] = {"median": float(np.median(st.rms_after)),
                                       "p95": float(np.percentile(st.rms_after, 95)),
-                                      "mean": float(st.rms_after.mean()), "unit": "m"}
+                                      "mean": float(st.rms_after.mean()),
+                                      "quadratic_mean": float(np.sqrt(np.mean(st.rms_after**2))), "unit": "m"}
+            if st.held_out_rms.size:
+                h = st.held_out_rms
+                entry["held_out_rms"] = {"median": float(np.median(h)), "p95": float(np.percentile(h, 95)),
+                                         "mean": float(h.mean()), "poses": int(self.settings.get("held_out_poses", 0)),
+                                         "unit": "m"}
             if st.rms_orientation_after.size:
                 r = st.rms_orientation_after
                 entry["rms_orientation_after"] = {"median": float(np.median(r)), "p95": float(np.percentile(r, 95)),
                                                   "mean": float(r.mean()), "unit": "rad"}
+            if name in self.bounds:
+                entry["accuracy_bound"] = self.bounds[name]
             out["strategies"][name] = entry
         return out
 
@@ -192,7 +207,7 @@ def _shared_statistics(st: StrategyStatistics) -> list[dict]:
     return out
 
 
-def _trial_measurements(model: KinematicModel, proto: CalibrationProtocol, plan: Plan, trials: list[int],
+def _trial_measurements(model: KinematicModel, name: str, proto: CalibrationProtocol, plan: Plan, trials: list[int],
                         truths: list[ParameterSet], cfg: dict) -> tuple[np.ndarray, np.ndarray, Measurements]:
     """Every trial's measurements of a plan, drawn from the streams ``(seed, 6, trial, strategy, task)``.
 
@@ -213,7 +228,7 @@ def _trial_measurements(model: KinematicModel, proto: CalibrationProtocol, plan:
             draws = [VirtualMechanism(model, tr, noise).measure_arrays(poses, [sd]) for tr, sd in zip(truths, seeds)]
             r, q = np.concatenate([d[0] for d in draws]), np.concatenate([d[1] for d in draws])
         else:  # the noise-free readings and reached poses of the study, memoised (_truths)
-            r, q = VirtualMechanism(model, truths[0], noise).measure_arrays(poses, seeds, cfg["truth"][proto.strategy.name, task.name])
+            r, q = VirtualMechanism(model, truths[0], noise).measure_arrays(poses, seeds, cfg["truth"][name, task.name])
         P.append(r)
         Q.append(q)
     poses, joints = np.concatenate(P, axis=1), np.concatenate(Q, axis=1)
@@ -251,7 +266,7 @@ def _truths(model: KinematicModel, protocols: dict[str, CalibrationProtocol], pl
             cfg: dict) -> dict[tuple[str, str], tuple[np.ndarray, np.ndarray]]:
     """With fixed real parameters: every design task's noise-free readings and reached poses, computed once."""
     sim = VirtualMechanism(model, cfg["real"], cfg["noise"])
-    return {(proto.strategy.name, task.name): sim.true_poses(plans[name].designs[task.name][0])
+    return {(name, task.name): sim.true_poses(plans[name].designs[task.name][0])
             for name, proto in protocols.items() for task in plans[name].tasks}
 
 
@@ -269,12 +284,13 @@ def _chunk(model: KinematicModel, protocols: dict[str, CalibrationProtocol], pla
     truths = [disturbed_parameters(model, cfg["real_sigma"], _stream(cfg["seed"], 5, t)) if cfg["real_sigma"]
               else cfg["real"] for t in trials]
     T = len(trials)
+    held = _held_out_measurements(model, trials, truths, cfg)
     out: dict[str, tuple] = {}
     for name, proto in protocols.items():
         if proto.coupled:
-            out[name] = _setup_chunk(model, proto, plans[name], trials, truths, cfg, grid)
+            out[name] = (*_setup_chunk(model, proto, plans[name], trials, truths, cfg, grid), np.empty(0))
             continue
-        poses, joints, layout = _trial_measurements(model, proto, plans[name], trials, truths, cfg)
+        poses, joints, layout = _trial_measurements(model, name, proto, plans[name], trials, truths, cfg)
         est, std, crb = np.empty((T, L, n)), np.empty((T, L, n)), np.empty((T, L, n))
         ok = np.ones(T, bool)
         for res in proto._identify_arrays(poses, joints, layout).values():
@@ -287,8 +303,22 @@ def _chunk(model: KinematicModel, protocols: dict[str, CalibrationProtocol], pla
         if grid is not None:
             rms, rot = batch_positioning_rms(model, grid, est, truths)
         real = np.stack([tr.array for tr in truths]) if cfg["real_sigma"] else truths[0].array
-        out[name] = (est - real, std, crb[0], ok, rms, rot, np.empty((T, 0)), np.empty((T, 0)), np.empty(0))
+        held_rms = np.empty(0) if held is None else held_out_rms(model, est, *held)
+        out[name] = (est - real, std, crb[0], ok, rms, rot, np.empty((T, 0)), np.empty((T, 0)), np.empty(0), held_rms)
     return out
+
+
+def _held_out_measurements(model: KinematicModel, trials: list[int], truths: list[ParameterSet],
+                           cfg: dict) -> tuple[np.ndarray, np.ndarray] | None:
+    """Each trial's measured held-out poses and readings ``(T, H, m)``, ``(T, H, n_legs)`` (fresh noise, streams ``(seed, 10, trial)``)."""
+    fresh = cfg.get("held_out")
+    if fresh is None:
+        return None
+    seeds = [_stream(cfg["seed"], 10, t) for t in trials]
+    if not cfg["real_sigma"]:
+        return VirtualMechanism(model, truths[0], cfg["noise"]).measure_arrays(fresh, seeds)
+    draws = [VirtualMechanism(model, tr, cfg["noise"]).measure_arrays(fresh, [sd]) for tr, sd in zip(truths, seeds)]
+    return np.concatenate([d[0] for d in draws]), np.concatenate([d[1] for d in draws])
 
 
 def _setup_chunk(model: KinematicModel, proto: CalibrationProtocol, plan: Plan, trials: list[int],
@@ -326,12 +356,13 @@ def _setup_chunk(model: KinematicModel, proto: CalibrationProtocol, plan: Plan, 
 
 
 def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
-                strategies: tuple[str | Strategy, ...] = COMPARED, poses_per_leg: int = 18,
+                strategies: tuple[str | Strategy | Protocol, ...] = COMPARED, poses_per_leg: int = 18,
                 noise: NoiseModel | None = None, real: ParameterSet | None = None, real_sigma: float | None = None,
-                weighted: bool = False, pooled: bool = False, criterion: str = "O1", margin: float | None = None,
+                weighted: bool | None = None, pooled: bool | None = None, criterion: str | None = None,
+                margin: float | None = None,
                 method: str | Estimator = "gauss-newton", evaluate: bool = True, n_grid: int = 400,
                 n_candidates: int = 2000, executor=None, chunk_size: int | None = None,
-                progress: bool = False, setup: MeasurementSetup | None = None) -> MonteCarloResult:
+                progress: bool = False, setup: MeasurementSetup | None = None, bound: bool = False) -> MonteCarloResult:
     """Run ``trials`` calibrations per strategy with fresh noise.
 
     Parameters
@@ -339,8 +370,11 @@ def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
     model : KinematicModel
     trials : int
     seed : int
-    strategies : tuple of str or Strategy
-        Names in :data:`pmcal.STRATEGIES` (or strategies); each is designed once.
+    strategies : tuple of str, Strategy or Protocol
+        Names in :data:`pmcal.STRATEGIES` (or strategies), with ordinary least squares and O1
+        unless ``weighted``/``criterion`` say otherwise, or named protocols
+        (:data:`pmcal.PROTOCOLS`: ``"recommended"``...), whose settings those arguments
+        override when given; each is designed once.
     poses_per_leg : int
         Every strategy measures ``poses_per_leg * n_legs`` poses.
     noise : NoiseModel, optional
@@ -366,6 +400,10 @@ def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
         What the sensor measures (default the full pose in the base frame); with shared
         parameters, divide and conquer becomes its coupled variant and each trial's shared
         parameters are recorded with the legs'.
+    bound : bool
+        Also compute each design's :meth:`~pmcal.CalibrationProtocol.accuracy_bound` (the
+        Cramér-Rao bound of its poses, and once the bound of a continuous optimal design of as
+        many poses); not with a measurement setup.
 
     Returns
     -------
@@ -376,7 +414,27 @@ def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
     study = _prepare(model, seed=seed, strategies=strategies, poses_per_leg=poses_per_leg, noise=noise, real=real,
                      real_sigma=real_sigma, weighted=weighted, pooled=pooled, criterion=criterion, margin=margin,
                      method=method, evaluate=evaluate, n_grid=n_grid, n_candidates=n_candidates, setup=setup)
-    return _run_trials(model, study, trials, executor=executor, chunk_size=chunk_size, progress=progress)
+    result = _run_trials(model, study, trials, executor=executor, chunk_size=chunk_size, progress=progress)
+    if bound:
+        result.bounds = _bounds(study)
+    return result
+
+
+def _bounds(study: dict) -> dict[str, dict]:
+    """Each protocol's :meth:`CalibrationProtocol.accuracy_bound`; the continuous bound computed once per pool."""
+    out: dict[str, dict] = {}
+    computed: dict[tuple, dict] = {}
+    for name, proto in study["protocols"].items():
+        if proto.coupled:
+            continue
+        plan = study["plans"][name]
+        key = (proto.margin, proto.n_candidates, proto.seed, len(plan.poses))
+        out[name] = proto.accuracy_bound(plan, continuous=key not in computed)
+        if key in computed:
+            out[name].update({k: computed[key][k] for k in ("bound_rms", "bound_gap")})
+        else:
+            computed[key] = out[name]
+    return out
 
 
 def _prepare(model: KinematicModel, *, seed, strategies, poses_per_leg, noise, real, real_sigma, weighted, pooled,
@@ -385,19 +443,23 @@ def _prepare(model: KinematicModel, *, seed, strategies, poses_per_leg, noise, r
     noise = noise or model.spec.noise
     protocols: dict[str, CalibrationProtocol] = {}
     for s in strategies:
-        strategy = get_strategy(s)
-        proto = CalibrationProtocol(model, strategy=strategy, poses_per_leg=poses_per_leg, criterion=criterion,
-                                    pooled=pooled and strategy.pooled_variant is not None, weighted=weighted,
-                                    method=method, margin=margin, n_candidates=n_candidates, noise=noise, seed=seed,
-                                    setup=setup)
-        protocols[strategy.name] = proto
+        name, kwargs = study_entry(s, weighted=weighted, criterion=criterion, pooled=pooled)
+        protocols[name] = CalibrationProtocol(model, poses_per_leg=poses_per_leg, method=method, margin=margin,
+                                              n_candidates=n_candidates, noise=noise, seed=seed, setup=setup, **kwargs)
+    proto = next(reversed(protocols.values()))
     plans = {name: proto.plan() for name, proto in protocols.items()}
     grid = proto.workspace.grid(n_grid) if evaluate else None
-    cfg = {"seed": seed, "noise": noise, "real_sigma": real_sigma, "real": real or model.default_real or model.nominal}
+    cfg = {"seed": seed, "noise": noise, "real_sigma": real_sigma, "real": real or model.default_real or model.nominal,
+           "held_out": None}
+    if evaluate and not all(p.coupled for p in protocols.values()):  # fresh poses, never used to identify
+        cfg["held_out"] = proto.workspace.sample(HELD_OUT_POSES, np.random.default_rng(_stream(seed, 9)))
     cfg["truth"] = {} if real_sigma else _truths(model, {k: p for k, p in protocols.items() if not p.coupled}, plans, cfg)
-    settings = {"poses_per_leg": poses_per_leg, "weighted": weighted, "pooled": pooled, "criterion": criterion,
-                "method": proto.method, "noise": {"pose": noise.pose, "joint": noise.joint}, "real_sigma": real_sigma,
-                "grid_points": 0 if grid is None else int(len(grid)), "batched": proto.estimator.batched}
+    settings = {"poses_per_leg": poses_per_leg, "weighted": bool(weighted), "pooled": bool(pooled),
+                "criterion": criterion or "O1", "method": proto.method,
+                "noise": {"pose": noise.pose, "joint": noise.joint}, "real_sigma": real_sigma,
+                "grid_points": 0 if grid is None else int(len(grid)), "batched": proto.estimator.batched,
+                "held_out_poses": 0 if cfg["held_out"] is None else int(len(cfg["held_out"])),
+                "protocols": {name: p.options() for name, p in protocols.items()}}
     return {"protocols": protocols, "plans": plans, "grid": grid, "cfg": cfg, "seed": seed, "evaluate": evaluate,
             "settings": settings}
 
@@ -425,7 +487,8 @@ def _run_trials(model: KinematicModel, study: dict, trials: int, *, executor=Non
         rot = rot if evaluate and orientation_columns(model).size else np.empty(0)
         out[s] = StrategyStatistics(s, err, std, parts[0][s][2], rms, conv, len(plans[s].poses), rot,
                                     np.concatenate([p[s][6] for p in parts]), np.concatenate([p[s][7] for p in parts]),
-                                    parts[0][s][8], protocols[s].shared.names)
+                                    parts[0][s][8], protocols[s].shared.names,
+                                    np.concatenate([p[s][9] for p in parts]))
     proto = next(reversed(protocols.values()))
     settings = {**study["settings"], "chunk_size": size}
     held = tuple(h for p in protocols.values() if p.gauge is not None for h in p.gauge.held if "." in h

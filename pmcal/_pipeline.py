@@ -28,14 +28,16 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ._accuracy import HELD_OUT_POSES, held_out_summary
 from ._coupled import design_blocks, identify_coupled, structural_gauge
 from ._design import DesignResult, continuous_design, exchange_design, get_criterion, observability_indices
 from ._estimators import Estimator, get_estimator
 from ._evaluation import accuracy, prediction_matrix
 from ._identify import IdentificationResult, JointSpaceProblem, identifiability, identify, identify_batch
-from ._measurements import Measurements, MeasurementSource
+from ._measurements import COMMON, Measurements, MeasurementSource
 from ._model import KinematicModel
 from ._parameters import ParameterSet
+from ._protocols import Protocol, resolve_protocol
 from ._setup import MeasurementSetup, shared_parameters
 from ._strategies import DesignTask, Strategy, Subproblem, get_strategy
 from ._threads import small_problems
@@ -74,9 +76,21 @@ def _done(value: Any) -> Future:
 
 
 def _where(meas: Measurements, row: int) -> str:
-    if meas.lines is not None:
-        return f"{meas.source}, line {int(meas.lines[row])}"
-    return f"{meas.source}, row {row}"
+    return meas.where(row)
+
+
+def _evaluate(model: KinematicModel, grid: np.ndarray, final: ParameterSet, real: ParameterSet, initial: ParameterSet,
+              held: tuple[MeasurementSource, np.ndarray, Any] | None) -> dict[str, Any]:
+    """The workspace accuracy of a simulated calibration and, with a source, its held-out accuracy."""
+    out = accuracy(model, grid, final, real, initial)
+    if held is not None:
+        source, poses, seed = held
+        measured = source.measure(poses, np.full(poses.shape[0], COMMON), seed)
+        measured = dataclasses.replace(measured, source="held-out poses")
+        out["held_out"] = held_out_summary(model, final, measured, nominal=initial)
+        # what the real parameters give on the same rows: the measurement noise's floor
+        out["held_out"]["real"] = held_out_summary(model, real, measured, nominal=real)["calibrated"]
+    return out
 
 
 @dataclass(frozen=True)
@@ -317,21 +331,26 @@ class CalibrationProtocol:
     Parameters
     ----------
     model : KinematicModel
-    strategy : str or Strategy
+    strategy : str, Strategy or Protocol
         A name in :data:`pmcal.STRATEGIES` (``"divide-and-conquer"``, ``"traditional"``,
-        ``"pooled-divide-and-conquer"``) or a :class:`pmcal.Strategy`.
+        ``"pooled-divide-and-conquer"``) or a :class:`pmcal.Strategy`, with ordinary least
+        squares and O1 unless ``weighted`` and ``criterion`` say otherwise; or a named protocol
+        of :data:`pmcal.PROTOCOLS` (``"recommended"``: pooled divide and conquer, weighted,
+        I-optimal, the most accurate; ``"paper"``), whose settings the other arguments override
+        when given.
     poses_per_leg : int
         Poses designed per leg; the traditional strategy designs ``poses_per_leg * n_legs``
         common poses, so both measure the same number of poses.
-    criterion : str
-        Pose-design criterion: the paper's observability index ``"O1"`` (D-optimal), ``"I"``
-        (the predicted positioning error averaged over the workspace), or another name in the
-        criteria table.
-    pooled : bool
+    criterion : str, optional
+        Pose-design criterion: the paper's observability index ``"O1"`` (D-optimal, the default
+        for a strategy), ``"I"`` (the predicted positioning error averaged over the workspace),
+        or another name in the criteria table.
+    pooled : bool, optional
         Divide and conquer only: every leg uses every measured pose (the
         ``"pooled-divide-and-conquer"`` strategy).
-    weighted : bool
-        Errors-in-variables weighted (generalised) least squares instead of ordinary.
+    weighted : bool, optional
+        Errors-in-variables weighted (generalised) least squares instead of ordinary (the
+        default for a strategy).
     method : str or Estimator
         The estimator: a name in :data:`pmcal.ESTIMATORS` or a configured :class:`pmcal.Estimator`
         (which then decides ``weighted`` itself).
@@ -355,15 +374,18 @@ class CalibrationProtocol:
         strategy that couples the legs: divide and conquer becomes its coupled variant.
     """
 
-    def __init__(self, model: KinematicModel, *, strategy: str | Strategy = "divide-and-conquer",
-                 poses_per_leg: int = 18, criterion: str = "O1", pooled: bool = False, weighted: bool = False,
-                 method: str | Estimator = "gauss-newton", margin: float | None = None, n_candidates: int = 2000,
-                 n_starts: int = 4, n_grid: int = 2000, noise: NoiseModel | None = None, seed: int = 0,
-                 executor=None, setup: MeasurementSetup | None = None):
+    def __init__(self, model: KinematicModel, *, strategy: str | Strategy | Protocol = "divide-and-conquer",
+                 poses_per_leg: int = 18, criterion: str | None = None, pooled: bool | None = None,
+                 weighted: bool | None = None, method: str | Estimator = "gauss-newton", margin: float | None = None,
+                 n_candidates: int = 2000, n_starts: int = 4, n_grid: int = 2000, noise: NoiseModel | None = None,
+                 seed: int = 0, executor=None, setup: MeasurementSetup | None = None):
+        self.name, settings = resolve_protocol(strategy, weighted=weighted, criterion=criterion, pooled=pooled)
+        self.protocol: str | None = settings["protocol"]
+        criterion, weighted = settings["criterion"], settings["weighted"]
         self.setup = setup or MeasurementSetup()
         self.shared = shared_parameters(model, self.setup)
         self.coupled = not self.setup.is_default or self.shared.size > 0
-        self.strategy = get_strategy(strategy, pooled=pooled, coupled=self.coupled)
+        self.strategy = get_strategy(settings["strategy"], pooled=settings["pooled"], coupled=self.coupled)
         self.gauge = structural_gauge(model, self.setup) if self.coupled else None
         if self.coupled:
             self._check_rows_fix_poses(model)
@@ -430,7 +452,8 @@ class CalibrationProtocol:
         """The settings, JSON-ready."""
         noise = self.noise
         pose = np.asarray(noise.pose, float)
-        return {"strategy": self.strategy.name, "poses_per_leg": self.poses_per_leg, "criterion": self.criterion,
+        return {"strategy": self.strategy.name, "protocol": self.protocol, "poses_per_leg": self.poses_per_leg,
+                "criterion": self.criterion,
                 "pooled": self.pooled, "weighted": self.weighted or self.coupled, "method": self.method,
                 "margin": self.margin,
                 "noise": {"pose": float(pose) if pose.ndim == 0 else pose.tolist(), "joint": float(noise.joint)},
@@ -447,7 +470,7 @@ class CalibrationProtocol:
         """The candidate pool, drawn in the usable workspace from the run's seed."""
         return self.workspace.sample(self.n_candidates, np.random.default_rng(_stream(self.seed, 0)))
 
-    def _blocks(self, pool: np.ndarray, legs: tuple[int, ...]) -> np.ndarray:
+    def _blocks(self, pool: np.ndarray, legs: tuple[int, ...], weighted: bool | None = None) -> np.ndarray:
         """Each candidate's block of the information the estimator uses, over the legs' free parameters, (P, L, L n_free).
 
         Ordinary least squares uses the identification Jacobian ``C`` itself (the paper's
@@ -455,7 +478,7 @@ class CalibrationProtocol:
         errors-in-variables covariance ``S_j = sigma_q^2 I + G_j Sigma_r G_j^T`` of the legs read
         at pose ``j``: over several legs the pose noise they share couples them (a joint
         information), so the design sees exactly the Gram matrix the estimator's covariance
-        inverts (``sum_j C_j^T S_j^-1 C_j``).
+        inverts (``sum_j C_j^T S_j^-1 C_j``). ``weighted`` overrides the estimator's weighting.
         """
         m = self.model
         k0 = np.asarray(legs)
@@ -463,13 +486,13 @@ class CalibrationProtocol:
         problem = JointSpaceProblem(m, list(legs), pool[None], q[None], m.nominal.array[k0], self.noise)
         _, C, S, _ = problem.evaluate(problem.start())
         blocks = problem.stacked(C)[0]
-        if self.estimator.weighted and problem.sq > 0:
+        if (self.estimator.weighted if weighted is None else weighted) and problem.sq > 0:
             blocks = problem.whiten(S[0], blocks)[0]
         return blocks
 
-    def _prediction(self, legs: tuple[int, ...]) -> np.ndarray | None:
+    def _prediction(self, legs: tuple[int, ...], always: bool = False) -> np.ndarray | None:
         """The I criterion's workspace-averaged error sensitivity over the legs' free parameters."""
-        if not get_criterion(self.criterion).needs_prediction:
+        if not (always or get_criterion(self.criterion).needs_prediction):
             return None
         m = self.model
         grid = self.workspace.grid(min(self.n_grid, 500))
@@ -477,9 +500,12 @@ class CalibrationProtocol:
         free = np.flatnonzero(np.tile(m.free, len(legs)))
         return W[np.ix_(free, free)]
 
-    def design_task(self, pool: np.ndarray, task: DesignTask,
-                    previous: Sequence[tuple[DesignTask, np.ndarray]] = ()) -> tuple[np.ndarray, DesignResult]:
+    def design_task(self, pool: np.ndarray, task: DesignTask, previous: Sequence[tuple[DesignTask, np.ndarray]] = (),
+                    known: np.ndarray | None = None) -> tuple[np.ndarray, DesignResult]:
         """The poses of one design task, chosen from the pool, and the design's result.
+
+        ``known`` poses (already measured, read for the task's legs) are part of the design: the
+        new poses complement what they already tell (sequential design).
 
         With a measurement setup, a candidate's block is its information for the legs' and the
         shared parameters once its unknown pose is eliminated (:func:`pmcal._coupled.design_blocks`),
@@ -498,20 +524,31 @@ class CalibrationProtocol:
         else:
             blocks = self._blocks(pool, task.legs)
             prediction = self._prediction(task.legs)
+        P, b, p = blocks.shape
+        extra = []  # blocks always in the design: a prior, the poses already measured
+        if prior is not None:  # the prior as pseudo-candidates of the pool's block size
+            k = -(-prior.shape[0] // b)
+            pseudo = np.zeros((k * b, p))
+            pseudo[: prior.shape[0]] = prior
+            extra.append(pseudo.reshape(k, b, p))
+        if known is not None and len(known):
+            if self.coupled:
+                raise NotImplementedError("designing poses to add to measured ones is implemented for the full pose "
+                                          "measured in the base frame, not with a measurement setup")
+            extra.append(self._blocks(np.asarray(known, float), task.legs))
         try:
-            if prior is None:
+            if not extra:
                 res = exchange_design(blocks, task.n_poses, criterion=self.criterion, n_starts=self.n_starts,
                                       seed=_stream(self.seed, 2, task.key), prediction=prediction,
                                       starts=self._continuous_starts(blocks, task.n_poses, prediction))
-            else:  # the prior as pseudo-candidates of the pool's block size, always in the design
-                P, b, p = blocks.shape
-                k = -(-prior.shape[0] // b)
-                extra = np.zeros((k * b, p))
-                extra[: prior.shape[0]] = prior
-                pool_and_prior = np.concatenate([blocks, extra.reshape(k, b, p)])
-                res = exchange_design(pool_and_prior, task.n_poses + k, criterion=self.criterion,
-                                      n_starts=self.n_starts, seed=_stream(self.seed, 2, task.key),
-                                      prediction=prediction, fixed=list(range(P, P + k)))
+            else:
+                fixed = np.arange(P, P + sum(len(e) for e in extra))
+                starts = [] if prior is not None else [
+                    np.concatenate([s, fixed]) for s in self._continuous_starts(blocks, task.n_poses, prediction)]
+                res = exchange_design(np.concatenate([blocks, *extra]), task.n_poses + len(fixed),
+                                      criterion=self.criterion, n_starts=self.n_starts,
+                                      seed=_stream(self.seed, 2, task.key), prediction=prediction, fixed=fixed,
+                                      starts=starts)
                 kept = res.indices[res.indices < P]
                 kept.flags.writeable = False
                 res = dataclasses.replace(res, indices=kept)
@@ -524,6 +561,65 @@ class CalibrationProtocol:
                 f"{m.name}, {where}: {exc}. Over the whole candidate pool: {report}", report=report
             ) from exc
         return pool[res.indices], res
+
+    def accuracy_bound(self, plan: Plan | None = None, *, continuous: bool = True) -> dict[str, Any]:
+        """The workspace accuracy the plan's poses, and the best design of as many poses, allow.
+
+        Both figures are Cramér-Rao bounds: the joint information of every leg's reading at
+        every pose, weighted by the errors-in-variables noise the legs share
+        (``sum_j C_j^T S_j^-1 C_j``), so no unbiased estimator does better from those poses. The
+        workspace error is ``sqrt(trace(W M^-1))`` (the I criterion, ``W`` the position error
+        sensitivity averaged over the workspace grid): the root mean square, over repeated
+        calibrations, of the workspace RMS position error (m). The **bound** is the same
+        figure for the continuous I-optimal design of as many poses over the candidate pool
+        (:func:`pmcal.continuous_design`): no exact design of that many poses from the pool
+        reaches below it (certified: the iteration's value times one minus the equivalence
+        theorem's gap, so an unconverged iteration still gives a true bound).
+
+        Parameters
+        ----------
+        plan : Plan, optional
+            The designed poses (default :meth:`plan`).
+        continuous : bool
+            Also compute the continuous design's bound (the costly part: a few seconds for a
+            pool of 2000).
+
+        Returns
+        -------
+        dict
+            ``poses``, ``predicted_rms`` (m, this plan), ``candidates``, ``grid_points`` and,
+            with ``continuous``, ``bound_rms`` (m) and ``bound_gap`` (the equivalence theorem's
+            certificate of the continuous design, 0 at the optimum).
+
+        Raises
+        ------
+        NotImplementedError
+            With a measurement setup (shared parameters and unknown poses): the bound is
+            computed for the full pose measured in the base frame only.
+        """
+        if self.coupled:
+            raise NotImplementedError("accuracy_bound covers the full pose measured in the base frame; with a "
+                                      "measurement setup (shared parameters, unknown poses) it is not implemented")
+        plan = self.plan() if plan is None else plan
+        legs = tuple(range(self.model.n_legs))
+        W = self._prediction(legs, always=True)
+        assert W is not None
+        designed = self._blocks(plan.poses, legs, weighted=True)
+        M = np.einsum("pri,prj->ij", designed, designed)
+        predicted = float(np.sqrt(np.trace(W @ np.linalg.inv(M))))
+        out: dict[str, Any] = {"poses": int(len(plan.poses)), "predicted_rms": predicted,
+                               "candidates": self.n_candidates,
+                               "grid_points": int(len(self.workspace.grid(min(self.n_grid, 500)))),
+                               "definition": "Cramer-Rao bounds of the root mean square, over calibrations, of the "
+                                             "workspace RMS position error (m): every leg read at every pose"}
+        if continuous:
+            best = continuous_design(self._blocks(self.candidates(), legs, weighted=True), len(plan.poses),
+                                     criterion="I", prediction=W)
+            # the weights' value is within a factor (1 - gap) of the continuous optimum (convexity of
+            # trace(W M^-1) in the weights), so the certified bound is the value times (1 - gap)
+            certified = best.value * (1.0 - max(best.gap, 0.0))
+            out.update(bound_rms=float(np.sqrt(certified)), bound_gap=float(best.gap))
+        return out
 
     def _continuous_starts(self, blocks: np.ndarray, n_poses: int, prediction: np.ndarray | None) -> list[np.ndarray]:
         """The rounded continuous optimal design as an exchange start (D and I criteria; none otherwise).
@@ -594,14 +690,40 @@ class CalibrationProtocol:
         return self.design_task(pool, task)
 
     @small_problems
-    def plan(self) -> Plan:
-        """Every design task of the strategy, run on one candidate pool."""
+    def plan(self, measured: Measurements | None = None, *, poses_per_leg: int | None = None) -> Plan:
+        """Every design task of the strategy, run on one candidate pool.
+
+        Parameters
+        ----------
+        measured : Measurements, optional
+            Poses already measured (a first calibration's): the new poses are designed to
+            complement them, each task counting the rows the strategy reads for its legs
+            (sequential design; the model's nominal parameters are then typically that
+            calibration's estimate).
+        poses_per_leg : int, optional
+            New poses per leg (default the protocol's); with ``measured`` it may be fewer than
+            the free parameters, the measured poses counting too.
+
+        Returns
+        -------
+        Plan
+            The new poses only.
+        """
         pool = self.candidates()
-        tasks = tuple(self.strategy.design_tasks(self.model, self.poses_per_leg))
+        n = self.poses_per_leg if poses_per_leg is None else int(poses_per_leg)
+        if n < 1 or (measured is None and n < int(self.model.free.sum())):
+            raise DataError(f"{n} new poses per leg: give at least 1 with measured poses, and "
+                            f"{int(self.model.free.sum())} (the free parameters per leg) without")
+        tasks = tuple(self.strategy.design_tasks(self.model, n))
         designs: dict[str, tuple[np.ndarray, DesignResult]] = {}
+        subs = [] if measured is None else self.strategy.subproblems(self.model, measured)
         for i, t in enumerate(tasks):
             previous = [(o, designs[o.name][0]) for o in tasks[:i]] if self.strategy.sequential_designs else []
-            designs[t.name] = self.design_task(pool, t, previous)
+            known = None
+            if measured is not None:
+                rows = np.unique(np.concatenate([s.rows for s in subs if set(t.legs) & set(s.legs)] or [np.empty(0, int)]))
+                known = measured.poses[rows.astype(int)]
+            designs[t.name] = self.design_task(pool, t, previous, known)
         poses = np.vstack([designs[t.name][0] for t in tasks])
         tags = np.concatenate([np.full(t.n_poses, t.tag) for t in tasks])
         return Plan(poses, tags, tasks, designs)
@@ -702,7 +824,11 @@ class CalibrationProtocol:
             final = results[next(iter(g.predecessors(node)))]
             if real is None:
                 return _done(None)
-            return ex.submit(accuracy, model, self.workspace.grid(self.n_grid), final, real, initial)
+            held = None
+            if source is not None and not self.coupled:  # fresh poses, never used to identify
+                held = (source, self.workspace.sample(HELD_OUT_POSES, np.random.default_rng(_stream(self.seed, 9))),
+                        _stream(self.seed, 10))
+            return ex.submit(_evaluate, model, self.workspace.grid(self.n_grid), final, real, initial, held)
 
         return {"pool": pool, "design": design, "measure": measure, "identify": identify_, "update": update,
                 "evaluate": evaluate}

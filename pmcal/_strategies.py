@@ -328,6 +328,45 @@ class PooledDivideAndConquer(DivideAndConquer):
         return measurements.rows_for(k, pooled=True)
 
 
+class JointDivideAndConquer(PooledDivideAndConquer):
+    """Per-leg designs, every encoder read, and every leg identified at once (the joint estimator).
+
+    The poses are designed leg by leg as in divide and conquer, and every encoder is read at
+    every pose; the identification is one problem over every leg and every row, as in the
+    traditional method. With the errors-in-variables weighting, the legs' readings at a pose
+    share that pose's measurement noise, so their residuals are correlated: only a joint
+    estimator uses that (its covariance reaches the joint Cramér-Rao bound, about half the
+    per-leg one on a Gough platform). The price is one dense ``(n L) x (n L)`` system instead of
+    ``L`` small ones: for arrays of hundreds of legs, pooled divide and conquer keeps the per-leg
+    cost.
+    """
+
+    name = "joint-divide-and-conquer"
+    label = "joint divide and conquer"
+    description = "per-leg designs, every encoder read; all legs identified at once (their shared pose noise weighted)"
+    pooled_variant = "joint-divide-and-conquer"
+    coupled_variant = "pooled-coupled-divide-and-conquer"
+    rows_text = "every row"
+
+    def subproblem_names(self, model: KinematicModel) -> list[str]:
+        """One problem: ``all``."""
+        return ["all"]
+
+    def subproblems(self, model: KinematicModel, measurements: Measurements) -> list[Subproblem]:
+        """Every leg, every row.
+
+        Returns
+        -------
+        list of Subproblem
+            One problem: every leg, every row.
+        """
+        return [Subproblem("all", tuple(range(model.n_legs)), np.arange(len(measurements)))]
+
+    def check_rows(self, model: KinematicModel, measurements: Measurements) -> None:
+        """Every leg needs as many rows as free parameters (it reads every row)."""
+        Strategy.check_rows(self, model, measurements)
+
+
 class Traditional(Strategy):
     """The traditional method: common poses for the stacked matrix, every leg identified at once."""
 
@@ -416,7 +455,7 @@ class PooledCoupledDivideAndConquer(CoupledDivideAndConquer):
 #: The strategies, by name.
 STRATEGIES: ExtensionTable[Strategy] = ExtensionTable("strategy", "strategy", Strategy)
 for _cls in (DivideAndConquer, Traditional, PooledDivideAndConquer, CoupledDivideAndConquer,
-             PooledCoupledDivideAndConquer):
+             PooledCoupledDivideAndConquer, JointDivideAndConquer):
     STRATEGIES.register(_cls())
 
 
@@ -472,6 +511,11 @@ def get_strategy(strategy: str | Strategy, *, pooled: bool = False, coupled: boo
 
 
 def strategy_label(name: str) -> str:
-    """The human name of a registered strategy (its name when it has none or is unknown)."""
+    """The human name of a registered strategy or named protocol (its name when it has none or is unknown)."""
     s = STRATEGIES.get(name)
-    return (s.label or s.name) if s is not None else name
+    if s is not None:
+        return s.label or s.name
+    from ._protocols import PROTOCOLS
+
+    p = PROTOCOLS.get(name)
+    return (p.label or p.name) if p is not None else name

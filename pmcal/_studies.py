@@ -7,15 +7,17 @@ functions return. All quantities are SI (m, rad).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
 from ._model import KinematicModel
 from ._parameters import ParameterSet
 from ._pipeline import CalibrationProtocol, CalibrationResult
+from ._protocols import Protocol, study_entry
 from ._setup import MeasurementSetup
 from ._simulation import VirtualMechanism, disturbed_parameters
-from ._strategies import Strategy, get_strategy
+from ._strategies import Strategy
 from ._types import NoiseModel
 from .exceptions import DataError
 
@@ -63,9 +65,9 @@ def real_parameters(model: KinematicModel, real_sigma: float | None, seed: int) 
     return real, {"source": "disturbed", "sigma": float(real_sigma)}
 
 
-def run_simulation(model: KinematicModel, strategies: list[str | Strategy], *, poses_per_leg: int = 18, seed: int = 0,
+def run_simulation(model: KinematicModel, strategies: Sequence[str | Strategy | Protocol], *, poses_per_leg: int = 18, seed: int = 0,
                    noise: NoiseModel | None = None, real: ParameterSet | None = None, margin: float | None = None,
-                   weighted: bool = False, pooled: bool = False, criterion: str = "O1",
+                   weighted: bool | None = None, pooled: bool | None = None, criterion: str | None = None,
                    method: str = "gauss-newton", executor=None,
                    setup: MeasurementSetup | None = None) -> dict[str, CalibrationResult]:
     """Calibrate a virtual mechanism with each strategy on the same truth and noise model.
@@ -73,7 +75,10 @@ def run_simulation(model: KinematicModel, strategies: list[str | Strategy], *, p
     Parameters
     ----------
     model : KinematicModel
-    strategies : list of str or Strategy
+    strategies : list of str, Strategy or Protocol
+        Strategies (ordinary least squares and O1 unless ``weighted``/``criterion`` say
+        otherwise) or named protocols (:data:`pmcal.PROTOCOLS`, e.g. ``"recommended"``, whose
+        settings those arguments override when given).
     poses_per_leg, seed : int
         As in :class:`~pmcal.CalibrationProtocol`.
     noise : NoiseModel, optional
@@ -83,11 +88,13 @@ def run_simulation(model: KinematicModel, strategies: list[str | Strategy], *, p
         The virtual mechanism's real parameters; default the plugin's embedded ones.
     margin : float, optional
         As in :class:`~pmcal.CalibrationProtocol`.
-    weighted : bool
+    weighted : bool, optional
         As in :class:`~pmcal.CalibrationProtocol`.
-    pooled : bool
+    pooled : bool, optional
         Applied to the strategies that have a pooled variant (divide and conquer).
-    criterion, method : str
+    criterion : str, optional
+        As in :class:`~pmcal.CalibrationProtocol`.
+    method : str
         As in :class:`~pmcal.CalibrationProtocol`.
     executor : concurrent.futures-style executor, optional
         Runs the protocol's tasks (default serially).
@@ -97,16 +104,15 @@ def run_simulation(model: KinematicModel, strategies: list[str | Strategy], *, p
     Returns
     -------
     dict
-        ``{strategy name: CalibrationResult}``.
+        ``{strategy or protocol name: CalibrationResult}``.
     """
     noise = noise or model.spec.noise
     source = VirtualMechanism(model, real, noise, setup=setup)
     out = {}
     for s in strategies:
-        strategy = get_strategy(s)
-        proto = CalibrationProtocol(model, strategy=strategy, poses_per_leg=poses_per_leg, criterion=criterion,
-                                    pooled=pooled and strategy.pooled_variant is not None, weighted=weighted,
-                                    method=method, margin=margin, noise=stated_noise(model, noise), seed=seed,
-                                    executor=executor, setup=setup)
-        out[strategy.name] = proto.run(source)
+        name, kwargs = study_entry(s, weighted=weighted, criterion=criterion, pooled=pooled)
+        proto = CalibrationProtocol(model, poses_per_leg=poses_per_leg, method=method, margin=margin,
+                                    noise=stated_noise(model, noise), seed=seed, executor=executor, setup=setup,
+                                    **kwargs)
+        out[name] = proto.run(source)
     return out

@@ -19,6 +19,7 @@ from ._measurements import Measurements
 from ._model import KinematicModel
 from ._parameters import ParameterSet
 from ._pipeline import CalibrationProtocol, CalibrationResult, _where
+from ._protocols import Protocol, resolve_protocol
 from ._setup import MeasurementSetup
 from ._strategies import Strategy, get_strategy
 from ._types import NoiseModel
@@ -47,22 +48,29 @@ def _pose_text(model: KinematicModel, pose: np.ndarray) -> str:
     return ", ".join(f"{c.name}={float(v)!r} {c.unit}" for c, v in zip(model.spec.pose, pose))
 
 
-def design_plan(model: KinematicModel, *, strategy: str | Strategy = "divide-and-conquer", poses_per_leg: int = 18,
-                criterion: str = "O1", seed: int = 0, nominal: ParameterSet | None = None,
-                margin: float | None = None,
-                setup: MeasurementSetup | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def design_plan(model: KinematicModel, *, strategy: str | Strategy | Protocol = "divide-and-conquer",
+                poses_per_leg: int = 18, criterion: str | None = None, seed: int = 0,
+                nominal: ParameterSet | None = None, margin: float | None = None,
+                setup: MeasurementSetup | None = None, weighted: bool | None = None, pooled: bool | None = None,
+                measured: Measurements | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Design the poses to measure and the joint commands that reach them.
 
     Parameters
     ----------
     model : KinematicModel
-    strategy : str or Strategy
+    strategy : str, Strategy or Protocol
         Per-leg designs (each pose tagged with its leg) or common poses for the stacked matrix
-        (any strategy of :data:`pmcal.STRATEGIES`).
+        (any strategy of :data:`pmcal.STRATEGIES`), or a named protocol (``"recommended"``).
     poses_per_leg : int
         Poses per leg; the traditional strategy designs ``poses_per_leg * n_legs`` common ones.
-    criterion : str
-        The design criterion (``"O1"``, ``"I"``...).
+    criterion : str, optional
+        The design criterion (``"O1"``, ``"I"``...); default the protocol's.
+    weighted, pooled : bool, optional
+        The estimator that will identify (its information is what the design optimises);
+        default the protocol's.
+    measured : Measurements, optional
+        Poses already measured: the new poses complement them (sequential design, typically
+        with ``nominal`` a first calibration's estimate). Only the new poses are returned.
     seed : int
     nominal : ParameterSet, optional
         The model to design with and command from (e.g. a previous calibration); default the
@@ -92,8 +100,10 @@ def design_plan(model: KinematicModel, *, strategy: str | Strategy = "divide-and
     from ._usability import check_commands
 
     work = _with_nominal(model, nominal)
-    plan = CalibrationProtocol(work, strategy=strategy, poses_per_leg=poses_per_leg, criterion=criterion,
-                               margin=margin, seed=seed, setup=setup).plan()
+    per_leg = poses_per_leg if measured is None else max(int(poses_per_leg), int(work.free.sum()))
+    plan = CalibrationProtocol(work, strategy=strategy, poses_per_leg=per_leg, criterion=criterion,
+                               weighted=weighted, pooled=pooled, margin=margin, seed=seed,
+                               setup=setup).plan(measured, poses_per_leg=poses_per_leg)
     commands = work.inverse(plan.poses, work.nominal)
     check_commands(work, commands, plan.poses, "the plan")
     return plan.poses, plan.tags, commands
@@ -132,7 +142,8 @@ def validate_measurements(model: KinematicModel, measurements: Measurements, *, 
         A leg with fewer poses than parameters, or a bad strategy.
     """
     setup = setup or MeasurementSetup()
-    plan = get_strategy(strategy, pooled=pooled, coupled=not setup.is_default)
+    _, settings = resolve_protocol(strategy, pooled=pooled or None)
+    plan = get_strategy(settings["strategy"], pooled=settings["pooled"], coupled=not setup.is_default)
     if measurements.poses.shape[1] != model.n_pose or measurements.joints.shape[1] != model.n_legs:
         raise DataError(
             f"{measurements.source}: measurements have {measurements.poses.shape[1]} pose coordinates and "
@@ -191,7 +202,8 @@ def _check_setup(model: KinematicModel, measurements: Measurements, setup: Measu
 
 
 def identify_measurements(model: KinematicModel, measurements: Measurements, *,
-                          strategy: str | Strategy = "divide-and-conquer", weighted: bool = False, pooled: bool = False,
+                          strategy: str | Strategy | Protocol = "divide-and-conquer", weighted: bool | None = None,
+                          pooled: bool | None = None,
                           nominal: ParameterSet | None = None, noise: NoiseModel | None = None,
                           margin: float | None = None, method: str | Estimator = "gauss-newton",
                           setup: MeasurementSetup | None = None) -> CalibrationResult:
@@ -202,12 +214,14 @@ def identify_measurements(model: KinematicModel, measurements: Measurements, *,
     model : KinematicModel
     measurements : Measurements
         Typically from :func:`pmcal.read_measurements` (with file lines).
-    strategy : str or Strategy
+    strategy : str, Strategy or Protocol
         Divide and conquer identifies each leg from the rows whose ``leg`` is that leg or
-        common; traditional identifies all legs at once from every row.
-    weighted : bool
-        Errors-in-variables weighted least squares.
-    pooled : bool
+        common; traditional identifies all legs at once from every row; a named protocol
+        (``"recommended"``: pooled, weighted) gives its own settings.
+    weighted : bool, optional
+        Errors-in-variables weighted least squares (default the protocol's; ordinary for a
+        strategy named alone).
+    pooled : bool, optional
         Divide and conquer only: every leg uses every row.
     nominal : ParameterSet, optional
         Starting parameters (e.g. a previous calibration); default the plugin's nominal ones.

@@ -10,6 +10,7 @@ import pytest
 from pmcal.cli import main
 
 STRATEGIES = ("divide-and-conquer", "traditional")
+DEFAULT_STUDY = ("recommended", *STRATEGIES)  # the recommended protocol beside the paper's two
 
 
 def _json(capsys, argv: list[str]) -> dict:
@@ -26,8 +27,8 @@ def test_simulate_json_keys_and_zero_noise_recovery(capsys):
     assert doc["noise"] == {"pose": 0.0, "joint": 0.0}
     ws = doc["workspace"]
     assert ws["type"] == "disc" and {"center", "radius", "margin"} <= set(ws)
-    assert set(doc["strategies"]) == set(STRATEGIES)
-    for name in STRATEGIES:
+    assert set(doc["strategies"]) == set(DEFAULT_STUDY)
+    for name in DEFAULT_STUDY:
         s = doc["strategies"][name]
         assert {"legs", "accuracy", "measurements"} <= set(s)
         assert {"rms_before", "rms_after", "max_before", "max_after", "points"} <= set(s["accuracy"])
@@ -42,6 +43,9 @@ def test_simulate_json_keys_and_zero_noise_recovery(capsys):
     # Table 3: equal poses, 108 numbers for divide and conquer, 144 for the traditional method
     assert doc["strategies"]["divide-and-conquer"]["measurements"] == 108
     assert doc["strategies"]["traditional"]["measurements"] == 144
+    assert doc["strategies"]["recommended"]["measurements"] == 144  # every encoder read at every pose
+    assert doc["strategies"]["recommended"]["options"]["protocol"] == "recommended"
+    assert doc["strategies"]["divide-and-conquer"]["options"]["weighted"] is False  # the paper's
 
 
 def test_simulate_seed_determinism(capsys):
@@ -63,7 +67,11 @@ def test_simulate_real_sigma_and_text(capsys):
 def test_compare_json(capsys):
     doc = _json(capsys, ["compare", "planar-5r", "--trials", "5", "--json", "--no-evaluate"])
     assert doc["trials"] == 5
-    assert set(doc["strategies"]) == set(STRATEGIES)
+    assert set(doc["strategies"]) == set(DEFAULT_STUDY)
+    paper = _json(capsys, ["compare", "planar-5r", "--trials", "5", "--json", "--no-evaluate", "--paper"])
+    assert set(paper["strategies"]) == set(STRATEGIES)
+    for name in STRATEGIES:  # --paper is the study of pmcal 0.1: the same numbers
+        assert paper["strategies"][name] == doc["strategies"][name]
     for s in doc["strategies"].values():
         assert "rms_after" not in s
         for leg in s["legs"]:

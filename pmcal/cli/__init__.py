@@ -80,6 +80,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except PmcalError as exc:
         print(f"pmcal {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except NotImplementedError as exc:  # a combination pmcal does not support yet, said plainly
+        print(f"pmcal {args.command}: not implemented: {exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:  # pragma: no cover
         print("pmcal: interrupted", file=sys.stderr)
         return 130

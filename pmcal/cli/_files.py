@@ -15,9 +15,10 @@ from pathlib import Path
 import numpy as np
 
 from .._io import read_measurements, read_parameters, read_setup_header, write_parameters, write_plan
+from .._measurements import Measurements
 from .._types import NoiseModel
 from ..exceptions import DataError
-from ._choices import add_criterion, add_method, add_strategy
+from ._choices import add_criterion, add_method, add_strategy, add_weighting, strategy_entries
 from ._model_args import add_mechanism_arguments, add_repeat_tolerance, model_from, provenance_of, sigmas
 from ._setup_args import add_setup_arguments, setup_from
 
@@ -36,9 +37,16 @@ def register(sub) -> None:
     add_mechanism_arguments(p)
     p.add_argument("--poses-per-leg", type=int, default=18, metavar="N",
                    help="poses per leg (traditional: N * legs common poses); default 18")
-    add_strategy(p, default="divide-and-conquer")
+    add_strategy(p, default="recommended")
     add_criterion(p)
+    add_weighting(p)
     p.add_argument("--nominal", metavar="FILE", help="parameter JSON file (e.g. a previous calibration) to design and command with")
+    p.add_argument("--add", type=int, default=None, metavar="N",
+                   help="sequential design: N new poses per leg (traditional: N * legs common ones) that complement the "
+                        "poses already measured in --measured; with --nominal CALIBRATED.json they are designed at the "
+                        "first calibration's estimate. The plan holds the new poses only; identify from all the files")
+    p.add_argument("--measured", nargs="+", default=None, metavar="MEAS.csv",
+                   help="measurement files of the poses already measured (for --add)")
     p.add_argument("--seed", type=int, default=0, help="seed of the candidate draw and exchange starts; default 0")
     p.add_argument("--margin", type=float, default=None, metavar="M",
                    help="conditioning margin of the usable workspace (dimensionless, 0..1); default the plugin's")
@@ -52,11 +60,12 @@ def register(sub) -> None:
         description="Identify every leg's parameters from measured poses and joint readings. " + _UNITS,
     )
     add_mechanism_arguments(p)
-    p.add_argument("measurements", help="measurement CSV (columns leg, pose coordinates, q<leg>; SI units)")
-    add_strategy(p, default="divide-and-conquer")
+    p.add_argument("measurements", nargs="+", metavar="MEAS.csv",
+                   help="measurement CSV file(s) (columns leg, pose coordinates, q<leg>; SI units); several files "
+                        "(e.g. a first plan's and a --add plan's measurements) are identified together")
+    add_strategy(p, default="recommended")
     add_method(p)
-    p.add_argument("--weighted", action="store_true", help="errors-in-variables weighted least squares")
-    p.add_argument("--pooled", action="store_true", help="divide and conquer: every leg uses every row")
+    add_weighting(p)
     p.add_argument("--nominal", metavar="FILE", help="parameter JSON file to start from (default: the plugin's nominal)")
     p.add_argument("--sigma-pose", default=None, metavar="S[,S...]",
                    help="standard deviation of each measured pose coordinate (m or rad): one for all, or one per "
@@ -97,24 +106,53 @@ def _nominal(model, path):
     return None if path is None else read_parameters(path, model)[0]
 
 
+def _read_all(paths: list[str], model) -> Measurements:
+    """One or several measurement files, joined (each row keeps its file and line)."""
+    parts = [read_measurements(p, model) for p in paths]
+    return parts[0] if len(parts) == 1 else Measurements.concatenate(parts)
+
+
+def _setup_header(paths: list[str]) -> dict[str, str]:
+    """The ``# setup:`` header the files share (they must agree)."""
+    headers = [read_setup_header(p) for p in paths]
+    for p, h in zip(paths[1:], headers[1:]):
+        if h != headers[0]:
+            raise DataError(f"{p}: its setup header {h or 'none (the pose in the base frame)'} differs from "
+                            f"{paths[0]}'s {headers[0] or 'none (the pose in the base frame)'}; identify files of one "
+                            "measurement setup together")
+    return headers[0]
+
+
 def cmd_design(args: argparse.Namespace) -> int:
     """Design a plan and write it."""
+    from .._protocols import resolve_protocol
     from .._workflow import design_plan  # the library is imported by the command that uses it (fast start-up)
 
     model = model_from(args)
     nominal = _nominal(model, args.nominal)
     setup = setup_from(args, model)
-    poses, legs, commands = design_plan(model, strategy=args.strategy, poses_per_leg=args.poses_per_leg,
-                                        criterion=args.criterion, seed=args.seed, nominal=nominal, margin=args.margin,
-                                        setup=setup)
+    (entry,) = strategy_entries(args, ("recommended",))
+    _, settings = resolve_protocol(entry, weighted=args.weighted, criterion=args.criterion, pooled=args.pooled)
+    if (args.add is None) != (args.measured is None):
+        raise DataError("--add N and --measured MEAS.csv go together: the new poses complement the measured ones")
+    per_leg = args.poses_per_leg if args.add is None else args.add
+    measured = None
+    if args.measured:
+        measured = _read_all(args.measured, model)
+    poses, legs, commands = design_plan(model, strategy=entry, poses_per_leg=per_leg, criterion=args.criterion,
+                                        weighted=args.weighted, pooled=args.pooled, seed=args.seed, nominal=nominal,
+                                        margin=args.margin, setup=setup, measured=measured)
     fill = ("replace pose and q cells by the measured values" if setup.measure == "pose" and setup.sensor is None
             else f"record {setup.text()}, and the q cells, in a measurement file (pmcal identify reads both)")
-    comment = (f"designed by pmcal design: strategy {args.strategy}, criterion {args.criterion}, "
-               f"{args.poses_per_leg} poses per leg, seed {args.seed}"
+    weighting = "weighted" if settings["weighted"] else "ordinary least squares"
+    comment = (f"designed by pmcal design: {entry} (strategy {settings['strategy']}"
+               + (", pooled" if settings["pooled"] else "") + f", {weighting}, criterion {settings['criterion']}), "
+               f"{per_leg} poses per leg, seed {args.seed}"
                + (f", nominal {args.nominal}" if args.nominal else "")
+               + (f", added to the {len(measured)} poses measured in {', '.join(args.measured)}" if measured else "")
                + f"\nq columns: joint commands of the nominal model (pose columns: commanded poses, base frame); {fill}")
     write_plan(args.output, model, poses, legs, commands, comment=comment,
-               provenance=provenance_of(args, model, nominal=args.nominal))
+               provenance=provenance_of(args, model, nominal=args.nominal, measured=args.measured))
     print(f"wrote {len(poses)} poses to {args.output}")
     return 0
 
@@ -135,9 +173,10 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
     model = model_from(args)
     nominal = _nominal(model, args.nominal)
-    meas = read_measurements(args.measurements, model)
-    setup = setup_from(args, model, read_setup_header(args.measurements))
-    report = identify_measurements(model, meas, strategy=args.strategy, weighted=args.weighted, pooled=args.pooled,
+    meas = _read_all(args.measurements, model)
+    setup = setup_from(args, model, _setup_header(args.measurements))
+    (entry,) = strategy_entries(args, ("recommended",))
+    report = identify_measurements(model, meas, strategy=entry, weighted=args.weighted, pooled=args.pooled,
                                    nominal=nominal, noise=_noise(model, args), margin=args.margin,
                                    method=args.method, setup=setup)
     doc = {"mechanism": model.name, **report.to_dict()}
@@ -146,7 +185,8 @@ def cmd_identify(args: argparse.Namespace) -> int:
                      extra={"report": doc}, shared=report.shared,
                      provenance=provenance_of(args, model, measurements=args.measurements, nominal=args.nominal))
     for o in report.outliers:
-        print(f"pmcal identify: warning: {meas.source}, line {o['line']}: probable outlier for leg {o['leg']} "
+        where = meas.where(o["row"]) if o.get("row") is not None else meas.source
+        print(f"pmcal identify: warning: {where}: probable outlier for leg {o['leg']} "
               f"(joint residual {o['residual']:.3g}, whitened above 4)", file=sys.stderr)
     for leg in doc["legs"]:
         if not leg["converged"]:

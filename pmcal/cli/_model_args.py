@@ -76,9 +76,10 @@ def sigmas(text: str, option: str, model: KinematicModel, *, positive: bool = Fa
     return values[0] if len(values) == 1 else values
 
 
-def provenance_of(args: argparse.Namespace, model: KinematicModel, **inputs: str | None) -> dict[str, Any]:
-    """The provenance record of a file a command writes: its command line and input files by role."""
+def provenance_of(args: argparse.Namespace, model: KinematicModel, **inputs: str | list[str] | None) -> dict[str, Any]:
+    """The provenance record of a file a command writes: its command line and input files by role (one or a list)."""
     from .._provenance import input_digests, provenance
 
-    files = [(role.replace("_", " "), path) for role, path in inputs.items() if path is not None]
+    files = [(role.replace("_", " "), path) for role, paths in inputs.items() if paths is not None
+             for path in ([paths] if isinstance(paths, str) else paths)]
     return provenance(model, inputs=input_digests(files), command=getattr(args, "argv", None))

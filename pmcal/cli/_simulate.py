@@ -21,9 +21,10 @@ from .._executors import EXECUTORS, make_executor
 from .._model import KinematicModel
 from .._registry import build_model
 from .._strategies import STRATEGIES as STRATEGY_TABLE
+from .._strategies import strategy_label
 from .._types import NoiseModel
 from ..exceptions import DataError
-from ._choices import add_criterion, add_method, add_strategy
+from ._choices import add_criterion, add_method, add_strategy, add_weighting, strategy_entries
 from ._model_args import add_mechanism_arguments, model_from, provenance_of, sigmas
 from ._setup_args import add_setup_arguments, setup_from
 
@@ -38,10 +39,9 @@ _SI = "All quantities are SI: metres (m) and radians (rad)."
 
 
 # -- argument parsing --------------------------------------------------------------------------
-def _common(p: argparse.ArgumentParser, *, strategy: bool) -> None:
+def _common(p: argparse.ArgumentParser) -> None:
     add_mechanism_arguments(p)
-    if strategy:
-        add_strategy(p, default="both", both=True)
+    add_strategy(p, default=None, both=True, study=True)
     p.add_argument("--poses-per-leg", type=int, default=18, metavar="N",
                    help="poses designed per leg; the traditional strategy designs N * legs common poses, "
                         "so both measure as many poses (default: 18)")
@@ -61,10 +61,7 @@ def _common(p: argparse.ArgumentParser, *, strategy: bool) -> None:
                         "for the joints")
     p.add_argument("--margin", type=float, default=None, metavar="M",
                    help="conditioning margin of the usable workspace, in [0, 1) (default: the plugin's)")
-    p.add_argument("--weighted", action="store_true",
-                   help="errors-in-variables weighted least squares (uses the noise model)")
-    p.add_argument("--pooled", action="store_true",
-                   help="divide and conquer only: every leg is identified from every measured pose")
+    add_weighting(p)
     add_criterion(p)
     add_method(p)
     p.add_argument("--real-sigma", type=float, default=None, metavar="S",
@@ -89,9 +86,12 @@ def register(sub) -> None:
         "simulate",
         help="calibrate a virtual mechanism (simulated measurements) and report the result (SI units: m, rad)",
         description="Design poses, simulate noisy measurements on a virtual real mechanism, identify its "
-                    "parameters and evaluate the positioning accuracy over the usable workspace. " + _SI,
+                    "parameters and evaluate the positioning accuracy over the usable workspace and on fresh "
+                    "held-out poses. By default the recommended protocol (pooled divide and conquer, weighted, "
+                    "I-optimal) beside the paper's divide-and-conquer and traditional; --paper: the paper's two. "
+                    + _SI,
     )
-    _common(p, strategy=True)
+    _common(p)
     p.add_argument("--plots", type=Path, default=None, metavar="DIR",
                    help="write figures (parameter errors, error maps) to DIR (needs matplotlib)")
     p.add_argument("--write-measurements", type=Path, default=None, metavar="MEAS.csv",
@@ -101,13 +101,17 @@ def register(sub) -> None:
 
     p = sub.add_parser(
         "compare",
-        help="Monte Carlo comparison of divide and conquer and the traditional method at equal numbers "
-             "of measured poses (SI units: m, rad)",
-        description="Run both strategies TRIALS times with fresh measurement noise on the same designed "
-                    "poses and compare parameter errors, reported standard errors, the Cramer-Rao bound "
-                    "and the workspace RMS positioning error after calibration. " + _SI,
+        help="Monte Carlo comparison of calibration protocols at equal numbers of measured poses: the "
+             "recommended one beside the paper's divide and conquer and traditional method (SI units: m, rad)",
+        description="Run each protocol TRIALS times with fresh measurement noise on its designed poses (every "
+                    "protocol measures as many poses) and compare parameter errors, reported standard errors, the "
+                    "Cramer-Rao bound, the workspace RMS positioning error after calibration, the error on fresh "
+                    "held-out poses, and the accuracy the designs allow (the Cramer-Rao bound of each design and of "
+                    "a continuous optimal design of as many poses). By default: the recommended protocol (pooled "
+                    "divide and conquer, weighted, I-optimal) beside the paper's divide-and-conquer and traditional "
+                    "(ordinary least squares, O1); --paper runs the paper's two only. " + _SI,
     )
-    _common(p, strategy=False)
+    _common(p)
     p.add_argument("--trials", type=int, required=True, metavar="T", help="Monte Carlo trials per strategy")
     p.add_argument("--no-evaluate", action="store_true",
                    help="skip the workspace RMS positioning error (m) of every trial (faster)")
@@ -208,7 +212,7 @@ def format_summary(model: KinematicModel, results: dict[str, CalibrationResult],
                      f"(pose coordinates and joint readings)")
         for leg in d["legs"]:
             conv = "yes" if leg["converged"] else "NO"
-            designed = "poses designed for it" if STRATEGY_TABLE.lookup(name).per_leg_designs else "common poses"
+            designed = "poses designed for it" if STRATEGY_TABLE.lookup(res.strategy).per_leg_designs else "common poses"
             lines.append(f"  leg {leg['leg']}: {leg['poses']} {designed}, converged {conv}, "
                          f"{leg['iterations']} iterations, O1 {leg['observability']['O1']:.4g}")
             lines.append(f"    {'parameter':12s} {'nominal':>13s} {'real':>13s} {'estimated':>13s} "
@@ -241,6 +245,13 @@ def format_summary(model: KinematicModel, results: dict[str, CalibrationResult],
                 o = acc["orientation"]
                 lines.append(f"    orientation: RMS {o['rms_before']:.3e} rad -> {o['rms_after']:.3e} rad, "
                              f"max {o['max_before']:.3e} rad -> {o['max_after']:.3e} rad")
+            if "held_out" in acc:
+                h = acc["held_out"]
+                cal, nom, floor = (h[k]["position"] for k in ("calibrated", "nominal", "real"))
+                lines.append(f"  held-out accuracy on {h['poses']} fresh measured poses (forward kinematics of the readings "
+                             "against the measured pose), position error:")
+                lines.append(f"    nominal RMS {nom['rms']:.3e} m -> calibrated RMS {cal['rms']:.3e} m, p95 {cal['p95']:.3e} m, "
+                             f"max {cal['max']:.3e} m (the real parameters: RMS {floor['rms']:.3e} m, the noise floor)")
         c = res.cost
         shapes = ", ".join(f"{a}x{b}" for a, b in c["regressor"])
         lines.append("  cost (Table 3): normal matrices " + shapes
@@ -291,18 +302,18 @@ def _have_matplotlib() -> bool:
 # -- commands ----------------------------------------------------------------------------------
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Calibrate a virtual mechanism and print the summary (or JSON)."""
-    from .._pipeline import COMPARED
+    from .._protocols import DEFAULT_STUDY
     from .._studies import real_parameters, run_simulation
 
     model = model_from(args)
     _check_counts(model, args.poses_per_leg)
     noise = _noise(model, args)
     real, real_info = real_parameters(model, args.real_sigma, args.seed)
-    strategies = list(COMPARED) if args.strategy == "both" else [args.strategy]
+    strategies = strategy_entries(args, DEFAULT_STUDY)
     setup = setup_from(args, model)
     if args.write_measurements is not None and len(strategies) != 1:
         raise DataError("--write-measurements writes one strategy's measurements: add --strategy "
-                        f"{' or --strategy '.join(COMPARED)}")
+                        f"{' or --strategy '.join(DEFAULT_STUDY)}")
     with make_executor(args.executor, workers=args.workers, scheduler=args.scheduler) as executor:
         results = run_simulation(model, strategies, poses_per_leg=args.poses_per_leg, seed=args.seed, noise=noise,
                                  real=real, margin=args.margin, weighted=args.weighted, pooled=args.pooled,
@@ -337,6 +348,14 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _settings_text(options: dict) -> str:
+    """``pooled divide and conquer, weighted, I`` from a protocol's options."""
+    if not options:
+        return "settings unknown"
+    weighting = "weighted" if options.get("weighted") else "ordinary least squares"
+    return f"{strategy_label(options['strategy'])}, {weighting}, {options.get('criterion')}"
+
+
 def format_compare(mc) -> str:
     """The text report of :func:`~pmcal.monte_carlo` (SI units), ending with a plain verdict."""
     d = mc.to_dict()
@@ -345,11 +364,23 @@ def format_compare(mc) -> str:
     strategies = list(mc.statistics)
     for name in strategies:
         e = d["strategies"][name]
-        lines.append(f"== {name} == ({e['measured_poses']} poses measured, {e['converged']}/{d['trials']} converged)")
+        opts = d["settings"].get("protocols", {}).get(name, {})
+        lines.append(f"== {name} == ({_settings_text(opts)}; {e['measured_poses']} poses measured, "
+                     f"{e['converged']}/{d['trials']} converged)")
         if "rms_after" in e:
             r = e["rms_after"]
             lines.append(f"  workspace RMS position error after calibration: median {r['median']:.3e} m, "
-                         f"p95 {r['p95']:.3e} m")
+                         f"p95 {r['p95']:.3e} m, root mean square over trials {r['quadratic_mean']:.3e} m")
+        if "accuracy_bound" in e:
+            b = e["accuracy_bound"]
+            lines.append(f"  Cramer-Rao bound of that root mean square: {b['predicted_rms']:.3e} m for these "
+                         f"{b['poses']} poses; {b['bound_rms']:.3e} m for the best {b['poses']} poses "
+                         f"(continuous I-optimal design over the {b['candidates']} candidates)")
+        if "held_out_rms" in e:
+            h = e["held_out_rms"]
+            lines.append(f"  held-out RMS position error on {h['poses']} fresh measured poses (forward kinematics of "
+                         f"the readings against the measured pose, noise included): median {h['median']:.3e} m, "
+                         f"p95 {h['p95']:.3e} m")
         if "rms_orientation_after" in e:
             r = e["rms_orientation_after"]
             lines.append(f"  workspace RMS orientation error after calibration: median {r['median']:.3e} rad, "
@@ -398,12 +429,24 @@ def format_compare(mc) -> str:
         verdict.append(f"{a} had the lower parameter error std on {na} of the {total} parameters and "
                        f"{b} on {nb}" + (f" ({total - na - nb} tied)" if total - na - nb else ""))
         lines.append("; ".join(verdict) + ".")
+    elif len(strategies) > 2 and all(mc.statistics[s].rms_after.size for s in strategies):
+        med = {s: float(np.median(mc.statistics[s].rms_after)) for s in strategies}
+        ranked = sorted(strategies, key=lambda s: med[s])
+        best = ranked[0]
+        others = ", ".join(f"{s} {med[s]:.3e} m (x{med[s] / med[best]:.2f})" for s in ranked[1:])
+        free = mc.free_mask().ravel()
+        stds = np.array([mc.statistics[s].error_std.ravel()[free] for s in strategies])
+        lowest = np.argmin(stds, axis=0)
+        counts = ", ".join(f"{s} on {int((lowest == i).sum())}" for i, s in enumerate(strategies))
+        lines.append(f"{best} had the lowest median workspace RMS after calibration ({med[best]:.3e} m); {others}; "
+                     f"the lowest parameter error std of the {int(free.sum())} parameters: {counts}.")
     return "\n".join(lines)
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
     """Monte Carlo comparison of the strategies."""
     from .._montecarlo import monte_carlo
+    from .._protocols import DEFAULT_STUDY
     from .._studies import stated_noise
 
     model = model_from(args)
@@ -416,7 +459,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
     if args.real_sigma is not None and (not math.isfinite(args.real_sigma) or args.real_sigma < 0):
         raise DataError(f"--real-sigma must be a finite standard deviation >= 0, got {args.real_sigma}")
     with make_executor(args.executor, workers=args.workers, scheduler=args.scheduler) as executor:
-        mc = monte_carlo(model, trials=args.trials, seed=args.seed, poses_per_leg=args.poses_per_leg, noise=noise,
+        mc = monte_carlo(model, trials=args.trials, seed=args.seed, strategies=tuple(strategy_entries(args, DEFAULT_STUDY)),
+                         bound=not args.no_evaluate and setup_from(args, model).is_default,
+                         poses_per_leg=args.poses_per_leg, noise=noise,
                          real_sigma=args.real_sigma, weighted=args.weighted, pooled=args.pooled,
                          criterion=args.criterion, margin=args.margin, evaluate=not args.no_evaluate, method=args.method,
                          executor=None if args.executor == "serial" else executor,
