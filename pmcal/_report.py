@@ -412,6 +412,11 @@ def report_html(model: KinematicModel, parameters: str | os.PathLike, *, measure
     cal_files, held_files, notes = _classify(doc, [str(m) for m in measurements], [str(h) for h in held_out])
     calibration = [(p, read_measurements(p, model)) for p in cal_files]
     held = [(p, read_measurements(p, model)) for p in held_files]
+    for p, m in calibration + held:
+        if m.targets is not None or m.frame != "base":
+            raise NotImplementedError(f"{p}: the report's residuals and held-out errors of a measurement setup's rows "
+                                      "(target positions, poses in a sensor frame) are not implemented; write the "
+                                      "report without --measurements (parameters, identifiability, predicted error)")
     record = provenance if provenance is not None else make_provenance(
         model, inputs=input_digests([("parameters", params_path)] + [("measurements", p) for p in cal_files]
                                     + [("held-out measurements", p) for p in held_files]))

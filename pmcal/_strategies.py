@@ -349,7 +349,12 @@ class JointDivideAndConquer(PooledDivideAndConquer):
     rows_text = "every row"
 
     def subproblem_names(self, model: KinematicModel) -> list[str]:
-        """One problem: ``all``."""
+        """One problem: ``all``.
+
+        Returns
+        -------
+        list of str
+        """
         return ["all"]
 
     def subproblems(self, model: KinematicModel, measurements: Measurements) -> list[Subproblem]:

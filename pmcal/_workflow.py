@@ -65,12 +65,6 @@ def design_plan(model: KinematicModel, *, strategy: str | Strategy | Protocol = 
         Poses per leg; the traditional strategy designs ``poses_per_leg * n_legs`` common ones.
     criterion : str, optional
         The design criterion (``"O1"``, ``"I"``...); default the protocol's.
-    weighted, pooled : bool, optional
-        The estimator that will identify (its information is what the design optimises);
-        default the protocol's.
-    measured : Measurements, optional
-        Poses already measured: the new poses complement them (sequential design, typically
-        with ``nominal`` a first calibration's estimate). Only the new poses are returned.
     seed : int
     nominal : ParameterSet, optional
         The model to design with and command from (e.g. a previous calibration); default the
@@ -79,6 +73,12 @@ def design_plan(model: KinematicModel, *, strategy: str | Strategy | Protocol = 
         Conditioning margin of the usable workspace.
     setup : MeasurementSetup, optional
         What will be measured: the design accounts for it (and for the shared parameters).
+    weighted, pooled : bool, optional
+        The estimator that will identify (its information is what the design optimises);
+        default the protocol's.
+    measured : Measurements, optional
+        Poses already measured: the new poses complement them (sequential design, typically
+        with ``nominal`` a first calibration's estimate). Only the new poses are returned.
 
     Returns
     -------
@@ -303,7 +303,18 @@ def evaluate_parameters(model: KinematicModel, params: ParameterSet, cov=None, *
         ``max``, ``nominal_rms``, ``poses``, ``legs`` per leg) or None; ``accuracy``, the pose
         errors of the held-out measurements and their ISO 9283 AP and RP
         (:func:`pmcal.held_out_accuracy`), or None.
+
+    Raises
+    ------
+    NotImplementedError
+        For held-out rows of a measurement setup (target positions, or poses in a sensor
+        frame), whose errors need the identified sensor frame and targets.
     """
+    if measurements is not None and (measurements.targets is not None or measurements.frame != "base"):
+        what = "target positions" if measurements.targets is not None else "poses in a sensor frame"
+        raise NotImplementedError(
+            f"{measurements.source}: evaluating held-out {what} is not implemented; evaluate with held-out poses "
+            "measured in the base frame (the full pose), or without --measurements for the predicted error")
     out: dict[str, Any] = {"mechanism": model.name, "units": "SI (m, rad)", "predicted": None, "held_out": None,
                            "accuracy": None}
     if cov is not None:

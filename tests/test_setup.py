@@ -169,3 +169,20 @@ def test_bad_setups_are_named(gough, model5r):
 
     with pytest.raises(pmcal.DataError, match="'alone' strategy cannot identify parameters shared by the legs"):
         pmcal.CalibrationProtocol(model5r, strategy=Alone(), setup=resolve_setup(model5r.spec, sensor_frame=True))
+
+
+def test_held_out_errors_of_setup_rows_are_refused_plainly(tmp_path, capsys):
+    """Evaluating or reporting rows measured in a sensor frame is not implemented yet: said, status 2."""
+    from pmcal.cli import main
+
+    meas, cal = tmp_path / "s.csv", tmp_path / "s.json"
+    assert main(["simulate", "planar-5r", "--strategy", "recommended", "--sensor-frame", "--quiet",
+                 "--write-measurements", str(meas)]) == 0
+    assert main(["identify", "planar-5r", str(meas), "--sensor-frame", "-o", str(cal)]) == 0
+    capsys.readouterr()
+    assert main(["evaluate", "planar-5r", "--params", str(cal), "--measurements", str(meas)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("pmcal evaluate: not implemented:") and "poses in a sensor frame" in err
+    report = tmp_path / "r.html"
+    assert main(["report", "planar-5r", str(cal), "--measurements", str(meas), "-o", str(report)]) == 2
+    assert "not implemented" in capsys.readouterr().err and not report.exists()

@@ -6,8 +6,11 @@ The paper concludes that identifying each leg on its own gives a better estimate
 traditional method, which identifies every parameter at once from common poses. Here both are
 run many times on the planar 5R, with fresh measurement noise each trial, at equal numbers of
 measured poses (36), and we look at the distribution of the workspace RMS positioning error
-after calibration. ``pmcal compare planar-5r --trials 500 --seed 0`` is the same study on the
-command line; the :ref:`method page <dc-vs-traditional>` discusses its numbers.
+after calibration, beside pmcal's recommended protocol (per-leg I-optimal designs, every encoder
+read, every leg identified at once by errors-in-variables weighted least squares).
+``pmcal compare planar-5r --trials 500 --seed 0`` is the same study on the command line; the
+:ref:`method page <dc-vs-traditional>` discusses its numbers and
+:ref:`recommended-protocol` the bound.
 """
 
 import os
@@ -20,7 +23,8 @@ import pmcal
 model = pmcal.build_model("planar-5r")
 TRIALS = 60 if os.environ.get("PMCAL_DOCS_QUICK") else 200
 
-plain = pmcal.monte_carlo(model, trials=TRIALS, seed=0, n_grid=300)
+plain = pmcal.monte_carlo(model, trials=TRIALS, seed=0, n_grid=300,
+                          strategies=("divide-and-conquer", "traditional", "recommended"), bound=True)
 pooled = pmcal.monte_carlo(model, trials=TRIALS, seed=0, n_grid=300, pooled=True,
                            strategies=("divide-and-conquer",))
 
@@ -28,6 +32,7 @@ runs = {
     "divide and conquer": plain.statistics["divide-and-conquer"],
     "divide and conquer, pooled": pooled.statistics["divide-and-conquer"],
     "traditional": plain.statistics["traditional"],
+    "recommended": plain.statistics["recommended"],
 }
 for name, st in runs.items():
     print(f"{name:>27}: {st.measured_poses} poses, {st.converged.sum()}/{TRIALS} converged, "
@@ -54,10 +59,17 @@ ax.set_title(f"planar 5R, {TRIALS} trials per strategy, 36 measured poses, noise
 ax.legend(fontsize="small")
 
 # %%
-# The traditional method is the more accurate at equal numbers of poses, and pooling nearly
-# closes the gap: the difference is the number of residuals each leg gets, not a coupling
-# between the legs (with joint-space residuals the traditional identification matrix is block
-# diagonal).
+# The traditional method is the more accurate of the paper's two at equal numbers of poses, and
+# pooling nearly closes the gap: with ordinary least squares the difference is the number of
+# residuals each leg gets (the traditional identification matrix is block diagonal). The
+# recommended protocol adds the weighted estimator and designs for it, and reaches the
+# Cramér-Rao bound of its poses, close to the bound of the best possible 36 poses:
+
+for name, b in plain.bounds.items():
+    print(f"{name:>27}: Cramér-Rao bound of its poses {b['predicted_rms']:.3e} m, of the best "
+          f"{b['poses']} poses {b['bound_rms']:.3e} m")
+
+# %%
 #
 # Parameter errors, reported standard errors and the Cramér-Rao bound
 # -------------------------------------------------------------------
@@ -71,7 +83,7 @@ names = [f"{leg}.{p}" for leg in model.legs for p in model.parameter_names]
 fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.2), layout="constrained")
 x = np.arange(len(names))
 for i, (name, st) in enumerate(runs.items()):
-    ax1.bar(x + (i - 1) * 0.27, (st.error_std / st.crb_std).ravel(), 0.27, label=name)
+    ax1.bar(x + (i - 1.5) * 0.2, (st.error_std / st.crb_std).ravel(), 0.2, label=name)
     ax2.plot(x, (st.error_std / st.predicted_std).ravel(), "o-", label=name)
 ax1.axhline(1, color="k", lw=0.8)
 ax1.set_ylabel("error std / Cramér-Rao bound")
