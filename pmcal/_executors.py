@@ -15,9 +15,23 @@ from typing import Any
 
 from .exceptions import DataError, PmcalError
 
-__all__ = ["EXECUTORS", "make_executor"]
+__all__ = ["EXECUTORS", "SCHEDULER_TIMEOUT", "make_executor"]
 
 EXECUTORS = ("serial", "process", "dask")
+#: Seconds to wait for an existing Dask scheduler (``--scheduler``) before giving up.
+SCHEDULER_TIMEOUT = 5.0
+
+
+def _terminate(pool) -> None:
+    """Cancel a process pool's pending tasks and terminate its workers (no orphan is left running)."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in processes:
+        with contextlib.suppress(Exception):
+            proc.terminate()
+    for proc in processes:
+        with contextlib.suppress(Exception):
+            proc.join(timeout=5)
 
 
 @contextlib.contextmanager
@@ -52,15 +66,26 @@ def make_executor(kind: str = "serial", *, workers: int | None = None, scheduler
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
 
-        with ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn")) as pool:
+        pool = ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"))
+        try:
             yield pool
+        except BaseException:  # an error, Ctrl-C or SIGTERM: stop the workers now, leave none behind
+            _terminate(pool)
+            raise
+        pool.shutdown(wait=True)
         return
     try:
         from distributed import Client, LocalCluster
     except ImportError as exc:
         raise PmcalError("the dask executor needs the optional extra: pip install 'pmcal[dask]'") from exc
     if scheduler:
-        with Client(scheduler) as client:
+        try:
+            client = Client(scheduler, timeout=SCHEDULER_TIMEOUT)
+        except (OSError, TimeoutError, ValueError, TypeError) as exc:
+            raise PmcalError(f"--scheduler {scheduler}: cannot reach a Dask scheduler there within "
+                             f"{SCHEDULER_TIMEOUT:g} s ({type(exc).__name__}: {exc}); start one (dask scheduler) or "
+                             "leave --scheduler out to start a local cluster") from None
+        with client:
             yield client
         return
     with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",

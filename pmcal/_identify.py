@@ -64,6 +64,9 @@ class IdentifiabilityReport:
         (``"0.71*leg1.l - 0.71*leg1.L (s/s_max = 3e-17)"``).
     identifiable : bool
         Full rank and condition below the limit.
+    weakest : str
+        The combination along the smallest singular value, written out as the weak directions
+        are (whether or not it passes the limit): what a large condition number is made of.
     """
 
     rank: int
@@ -72,6 +75,7 @@ class IdentifiabilityReport:
     singular_values: tuple[float, ...]
     weak_directions: tuple[str, ...]
     identifiable: bool
+    weakest: str = ""
 
     def __str__(self) -> str:
         head = f"rank {self.rank} of {self.n_parameters}, condition {self.condition:.3g}"
@@ -88,6 +92,7 @@ class IdentifiabilityReport:
             "condition": self.condition if np.isfinite(self.condition) else None,
             "weak_directions": list(self.weak_directions),
             "identifiable": self.identifiable,
+            "weakest": self.weakest,
         }
 
 
@@ -153,19 +158,23 @@ def _report(s: np.ndarray, Vt: np.ndarray, zero: np.ndarray, names: Sequence[str
     rel = s / smax
     rank = int(np.sum(rel > tol))
     cond = float(smax / s[-1]) if s[-1] > 0 and rank == n else float("inf")
+    def direction(i: int) -> str:
+        v = Vt[i]
+        order = np.argsort(-np.abs(v))
+        terms = [f"{v[j]:+.3g}*{names[j]}" for j in order if abs(v[j]) >= 0.05 * np.abs(v).max()]
+        return " ".join(terms) + f" (s/s_max = {rel[i]:.1e})"
+
     weak = []
     for i in range(n):
         if rel[i] < 1.0 / cond_limit or zero.any() and i >= n - int(zero.sum()):
-            v = Vt[i]
-            order = np.argsort(-np.abs(v))
-            terms = [f"{v[j]:+.3g}*{names[j]}" for j in order if abs(v[j]) >= 0.05 * np.abs(v).max()]
-            weak.append(" ".join(terms) + f" (s/s_max = {rel[i]:.1e})")
+            weak.append(direction(i))
     for j in np.flatnonzero(zero):
         msg = f"{names[int(j)]} has no effect on any residual"
         if msg not in weak:
             weak.insert(0, msg)
     ok = rank == n and cond <= cond_limit
-    return IdentifiabilityReport(rank, n, cond, tuple(map(float, s)), tuple(weak), ok)
+    weakest = direction(n - 1) if n and np.isfinite(Vt).all() else ""
+    return IdentifiabilityReport(rank, n, cond, tuple(map(float, s)), tuple(weak), ok, weakest)
 
 
 @dataclass(frozen=True)
@@ -227,6 +236,9 @@ class IdentificationResult:
     observation_residuals, observation_whitened : ndarray, shape (N, d) or empty
         Residuals of the sensor's numbers (target positions or the pose in the sensor frame),
         raw (m, rad) and whitened, when the poses were unknowns.
+    dof : int
+        Degrees of freedom of the residuals: residuals minus unknowns (0 for an exact fit,
+        where ``chi2_dof`` says nothing).
     """
 
     legs: tuple[str, ...]
@@ -257,6 +269,11 @@ class IdentificationResult:
     poses: np.ndarray = field(repr=False, default_factory=lambda: np.empty((0, 0)))
     observation_residuals: np.ndarray = field(repr=False, default_factory=lambda: np.empty((0, 0)))
     observation_whitened: np.ndarray = field(repr=False, default_factory=lambda: np.empty((0, 0)))
+    dof: int = -1
+
+    def __post_init__(self):
+        if self.dof < 0:  # not given: residuals minus unknowns
+            object.__setattr__(self, "dof", int(self.regressor_shape[0] - self.regressor_shape[1]))
 
     @property
     def leg_size(self) -> int:

@@ -73,6 +73,22 @@ def _done(value: Any) -> Future:
     return fut
 
 
+def _statistics_entry(ident: IdentificationResult) -> dict[str, Any]:
+    """A leg's degrees of freedom and the 99 % band of its chi2/dof (:mod:`pmcal._checks`)."""
+    from ._checks import chi2_band
+
+    dof = ident.dof
+    band = chi2_band(dof)
+    return {"dof": int(dof), "chi2_band": None if band is None else [band[0], band[1]]}
+
+
+def _scale_of(ident: IdentificationResult, basis: str) -> float:
+    """The factor from a leg's reported standard errors to those scaled by its residuals."""
+    if basis != "stated noise" or not np.isfinite(ident.chi2_dof) or ident.dof <= 0:
+        return 1.0
+    return float(np.sqrt(ident.chi2_dof))
+
+
 def _where(meas: Measurements, row: int) -> str:
     if meas.lines is not None:
         return f"{meas.source}, line {int(meas.lines[row])}"
@@ -198,6 +214,18 @@ class CalibrationResult:
     full_covariance : ndarray
         Covariance of every leg parameter then every shared parameter (``covariance`` is its
         legs block).
+    rejected : list of dict
+        Rows the outlier test rejected (file workflow, :mod:`pmcal._robust`), the largest
+        statistic first: ``line``, ``row``, ``leg``, ``residual``, ``statistic``, ``critical``...
+    excluded_lines : list of int
+        File lines excluded on request (``--exclude-lines``).
+    outlier_test : dict or None
+        The outlier test that ran (threshold, policy), or None.
+    checks : list of dict
+        The statistics' self-checks (:mod:`pmcal._checks`): each ``kind``, ``leg`` (or None)
+        and ``message``; a plain warning for the user.
+    std_basis : str
+        What the reported standard errors rest on: ``"stated noise"`` or ``"scaled by chi2/dof"``.
     """
 
     mechanism: str
@@ -221,6 +249,11 @@ class CalibrationResult:
     gauge: dict | None = None
     setup: dict = field(default_factory=dict)
     full_covariance: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)), repr=False)
+    rejected: list[dict[str, Any]] = field(default_factory=list)
+    excluded_lines: list[int] = field(default_factory=list)
+    outlier_test: dict | None = None
+    checks: list[dict[str, Any]] = field(default_factory=list)
+    std_basis: str = "stated noise"
 
     # -- the views of the file workflow's former report --------------------------------------
     @property
@@ -271,6 +304,7 @@ class CalibrationResult:
                 entry["estimated"] = float(lo.estimate[j])
                 entry["std"] = float(lo.std[j])
                 entry["crb"] = float(lo.crb_std[j])
+                entry["std_scaled"] = float(lo.std[j] * _scale_of(ident, self.std_basis))
                 if name in ident.fixed:
                     entry["fixed"] = True
                 if ident.gauge and f"{lo.leg}.{name}" in ident.gauge["held"]:
@@ -288,6 +322,7 @@ class CalibrationResult:
                 "identifiability": ident.identifiability.as_dict(),
                 "residual_rms": float(np.sqrt(np.mean(resid**2))),
                 "chi2_dof": float(ident.chi2_dof),
+                **_statistics_entry(ident),
                 "parameters": params,
                 "outliers": [o["line"] if o["line"] is not None else o["row"] for o in self.outliers if o["leg"] == lo.leg],
             })
@@ -304,6 +339,11 @@ class CalibrationResult:
             "shared": [dict(s) for s in self.shared],
             "gauge": self.gauge,
             "setup": dict(self.setup),
+            "rejected": [dict(o) for o in self.rejected],
+            "excluded_lines": list(self.excluded_lines),
+            "outlier_test": self.outlier_test,
+            "checks": [dict(c) for c in self.checks],
+            "std_basis": self.std_basis,
         }
 
 

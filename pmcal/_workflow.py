@@ -9,6 +9,8 @@ and checks held-out measurements. SI units (m, rad) throughout.
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -19,10 +21,11 @@ from ._measurements import Measurements
 from ._model import KinematicModel
 from ._parameters import ParameterSet
 from ._pipeline import CalibrationProtocol, CalibrationResult, _where
+from ._robust import ALPHA
 from ._setup import MeasurementSetup
 from ._strategies import Strategy, get_strategy
 from ._types import NoiseModel
-from .exceptions import DataError, UnreachablePoseError, WorkspaceError
+from .exceptions import DataError, PmcalError, UnreachablePoseError, WorkspaceError
 
 __all__ = [
     "design_plan",
@@ -194,7 +197,9 @@ def identify_measurements(model: KinematicModel, measurements: Measurements, *,
                           strategy: str | Strategy = "divide-and-conquer", weighted: bool = False, pooled: bool = False,
                           nominal: ParameterSet | None = None, noise: NoiseModel | None = None,
                           margin: float | None = None, method: str | Estimator = "gauss-newton",
-                          setup: MeasurementSetup | None = None) -> CalibrationResult:
+                          setup: MeasurementSetup | None = None, outliers: str = "reject",
+                          exclude_lines: Sequence[int] = (), alpha: float = ALPHA,
+                          scale_std: bool = False) -> CalibrationResult:
     """Validate measured data, then identify every leg (or all legs stacked).
 
     Parameters
@@ -221,25 +226,66 @@ def identify_measurements(model: KinematicModel, measurements: Measurements, *,
     setup : MeasurementSetup, optional
         What the rows hold and in which frame (default: the pose in the base frame); with a
         sensor frame or targets, the shared parameters are identified with the legs.
+    outliers : {"reject", "refuse", "keep"}
+        Rows failing the outlier test (:mod:`pmcal._robust`: data snooping on the residuals
+        normalised under the stated noise, family-wise false-alarm probability ``alpha`` over a
+        problem's rows) are rejected one at a time and the fit repeated (default), refused
+        (naming the lines), or kept (only reported, as ``outliers``).
+    exclude_lines : sequence of int
+        File lines whose rows are left out before anything else.
+    alpha : float
+        The outlier test's false-alarm probability (default 0.01).
+    scale_std : bool
+        Report standard errors and covariances scaled by each problem's chi2/dof (the residuals)
+        instead of those of the stated noise; ``std_scaled`` is in the report either way.
 
     Returns
     -------
     CalibrationResult
-        With ``source`` the file, ``covariance``, ``outliers`` (by file line, largest first),
-        and ``shared`` with a measurement setup.
+        With ``source`` the file, ``covariance``, ``rejected`` (the rows the outlier test
+        rejected, by file line, largest statistic first), ``excluded_lines``, ``checks`` (the
+        statistics' warnings: chi2/dof outside its 99 % band, too few degrees of freedom, a
+        condition number above 1e4, readings that look like degrees, swapped or reversed),
+        ``outliers`` (probable outliers of the final fit, by file line, largest first), and
+        ``shared`` with a measurement setup.
 
     Raises
     ------
     WorkspaceError, UnreachablePoseError, DataError
-        From :func:`validate_measurements`.
+        From :func:`validate_measurements`; a line of ``exclude_lines`` without a data row;
+        outliers refused, or more than a fifth of a problem's rows failing the outlier test.
     IdentifiabilityError
         When the poses leave a parameter combination unobservable (named in the message).
+    ConvergenceError
+        When the identification diverges.
+
+    Notes
+    -----
+    When the identification fails and the readings look like degrees, swapped or reversed
+    (:func:`pmcal._checks.reading_hints`), the error message ends with that hint.
     """
+    from ._checks import calibration_checks, reading_hints
+    from ._checks import scale_std as scaled
+    from ._robust import OutlierTest, robust_calibrate, with_outlier_record
+    from ._robust import exclude_lines as excluding
+
     protocol = CalibrationProtocol(model, strategy=strategy, pooled=pooled, weighted=weighted, method=method,
                                    margin=margin, noise=noise, poses_per_leg=max(18, model.n_params), setup=setup)
-    validate_measurements(model, measurements, strategy=protocol.strategy, nominal=nominal, margin=margin,
-                          setup=protocol.setup)
-    return protocol.calibrate(measurements, initial=nominal)
+    test = OutlierTest(alpha)
+    measurements, excluded = excluding(measurements, exclude_lines)
+    hints = reading_hints(model, measurements, nominal if nominal is not None else model.nominal)
+    try:
+        validate_measurements(model, measurements, strategy=protocol.strategy, nominal=nominal, margin=margin,
+                              setup=protocol.setup)
+        result, _, rejected = robust_calibrate(protocol, measurements, initial=nominal, policy=outliers, test=test)
+    except PmcalError as exc:
+        if hints:
+            exc.args = (f"{exc}; hint: {'; '.join(hints)}", *exc.args[1:])
+        raise
+    result = with_outlier_record(result, rejected, excluded, test, outliers, applied=not protocol.coupled)
+    if scale_std:
+        result = scaled(result)
+    return dataclasses.replace(result, checks=calibration_checks(result, hints=hints))
 
 
 def predicted_error_map(model: KinematicModel, params: ParameterSet, cov, *, margin: float | None = None,

@@ -170,11 +170,15 @@ def test_outlier_reported_on_stderr(tmp_path, capsys, csv_path, model5r):
     i = list(meas.lines).index(line)
     _edit(csv_path, line, "q1", repr(float(meas.joints[i, 0] + 100 * model5r.spec.noise.joint)))
     out = tmp_path / "o.json"
-    assert main(["identify", "planar-5r", str(csv_path), "--json", "-o", str(out)]) == 0
+    assert main(["identify", "planar-5r", str(csv_path), "--json", "--outliers", "keep", "-o", str(out)]) == 0
     captured = capsys.readouterr()
     assert f"line {line}: probable outlier" in captured.err
     doc = json.loads(captured.out)
     assert line in doc["legs"][0]["outliers"]
+    assert main(["identify", "planar-5r", str(csv_path), "--json", "-o", str(out)]) == 0  # rejected by default
+    captured = capsys.readouterr()
+    assert f"line {line}: rejected as an outlier for leg 1" in captured.err
+    assert [r["line"] for r in json.loads(captured.out)["rejected"]] == [line]
 
 
 def test_evaluate_plots(tmp_path, capsys, csv_path):

@@ -219,9 +219,14 @@ def test_outlier_is_reported_with_its_line(csv_path, model5r):
     meas = read_measurements(csv_path, model5r)
     i = list(meas.lines).index(line)
     _edit(csv_path, line, "q1", _r(meas.joints[i, 0] + 100 * model5r.spec.noise.joint))
-    report = identify_measurements(model5r, read_measurements(csv_path, model5r))
-    assert line in [o["line"] for o in report.outliers]
-    assert line in report.to_dict()["legs"][0]["outliers"]
+    kept = identify_measurements(model5r, read_measurements(csv_path, model5r), outliers="keep")
+    assert line in [o["line"] for o in kept.outliers]
+    assert line in kept.to_dict()["legs"][0]["outliers"]
+    assert kept.rejected == []
+    rejected = identify_measurements(model5r, read_measurements(csv_path, model5r))  # the default rejects it
+    assert [r["line"] for r in rejected.rejected] == [line]
+    assert rejected.to_dict()["rejected"][0]["line"] == line
+    assert line not in rejected.measurements.lines
 
 
 # -- parameter files --------------------------------------------------------------------------

@@ -9,10 +9,14 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
+import signal
 import sys
+import threading
+import warnings
 from collections.abc import Sequence
 
-from ..exceptions import PmcalError
+from ..exceptions import PmcalError, PmcalWarning
 
 __all__ = ["main", "build_parser"]
 
@@ -22,12 +26,20 @@ _DESCRIPTION = (
 )
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line naming the option (and where help is), exit status 2."""
+
+    def error(self, message: str):  # type: ignore[override]
+        """Print ``<prog>: error: <message>`` and exit with status 2."""
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every registered subcommand."""
     from . import _bench, _export, _files, _info, _machine, _report, _simulate
 
     modules = [_info, _simulate, _files, _machine, _report, _export, _bench]
-    parser = argparse.ArgumentParser(prog="pmcal", description=_DESCRIPTION)
+    parser = _Parser(prog="pmcal", description=_DESCRIPTION)
     parser.add_argument("--version", action="version", version=f"pmcal {_version()}")
     parser.add_argument("-v", "--verbose", action="count", default=0,
                         help="log what pmcal does on standard error (-v: steps, -vv: details)")
@@ -65,8 +77,47 @@ def _configure_logging(verbosity: int) -> None:
         logger.addHandler(handler)
 
 
+class Terminated(KeyboardInterrupt):
+    """Raised in the main thread when the process receives SIGTERM (so executors stop their workers)."""
+
+
+def _on_sigterm(signum, frame) -> None:  # pragma: no cover - exercised in a subprocess
+    raise Terminated()
+
+
+def _one_line_warnings(previous):
+    """A ``warnings.showwarning`` printing pmcal's own warnings as one line (no source path); others via ``previous``."""
+
+    def show(message, category, filename, lineno, file=None, line=None) -> None:
+        if issubclass(category, PmcalWarning):
+            text = str(message)
+            print(f"pmcal: warning: {text[6:] if text.startswith('pmcal ') else text}", file=sys.stderr)
+            return
+        previous(message, category, filename, lineno, file, line)
+
+    return show
+
+
+def _quiet_stdout() -> None:
+    """After a broken pipe (``pmcal info gough | head -1``): send what is left to /dev/null."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):  # pragma: no cover - a stdout without a descriptor
+        pass
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
+    shown = warnings.showwarning
+    warnings.showwarning = _one_line_warnings(shown)
+    try:
+        return _main(argv)
+    finally:
+        warnings.showwarning = shown
+
+
+def _main(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
@@ -75,14 +126,28 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
-        return int(args.func(args) or 0)
+        status = int(args.func(args) or 0)
+        sys.stdout.flush()
+        return status
     except PmcalError as exc:
         print(f"pmcal {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader went away (| head): nothing more to say
+        _quiet_stdout()
+        return 1
+    except Terminated:  # pragma: no cover - exercised in a subprocess
+        print(f"pmcal {args.command}: terminated (SIGTERM); workers stopped", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:  # pragma: no cover
         print("pmcal: interrupted", file=sys.stderr)
         return 130
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":  # pragma: no cover

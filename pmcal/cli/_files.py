@@ -17,6 +17,8 @@ import numpy as np
 from .._io import read_measurements, read_parameters, read_setup_header, write_parameters, write_plan
 from .._types import NoiseModel
 from ..exceptions import DataError
+from .._robust import ALPHA, OUTLIER_POLICIES
+from ._checks import count, line_list, output_folder, refuse_overwriting, seed
 from ._choices import add_criterion, add_method, add_strategy
 from ._model_args import add_mechanism_arguments, add_repeat_tolerance, model_from, provenance_of, sigmas
 from ._setup_args import add_setup_arguments, setup_from
@@ -39,7 +41,7 @@ def register(sub) -> None:
     add_strategy(p, default="divide-and-conquer")
     add_criterion(p)
     p.add_argument("--nominal", metavar="FILE", help="parameter JSON file (e.g. a previous calibration) to design and command with")
-    p.add_argument("--seed", type=int, default=0, help="seed of the candidate draw and exchange starts; default 0")
+    p.add_argument("--seed", type=seed, default=0, help="seed of the candidate draw and exchange starts (an integer >= 0); default 0")
     p.add_argument("--margin", type=float, default=None, metavar="M",
                    help="conditioning margin of the usable workspace (dimensionless, 0..1); default the plugin's")
     add_setup_arguments(p)
@@ -66,6 +68,19 @@ def register(sub) -> None:
     p.add_argument("--margin", type=float, default=None, metavar="M",
                    help="conditioning margin of the usable workspace the poses must lie in; default the plugin's")
     add_setup_arguments(p, from_file=True)
+    p.add_argument("--outliers", choices=OUTLIER_POLICIES, default="reject",
+                   help="rows failing the outlier test (each row's joint residuals normalised by their standard "
+                        "deviation under the stated noise; critical value for a false alarm of --outlier-alpha over "
+                        "a leg's rows, 3.45 for 18 rows): reject them one at a time, largest first, and identify from "
+                        "the others (default; at most 20 %% of a leg's rows), refuse the file naming the lines, or "
+                        "keep every row and only warn")
+    p.add_argument("--outlier-alpha", type=float, default=ALPHA, metavar="A",
+                   help=f"probability that a clean leg loses a row to the outlier test (default {ALPHA:g})")
+    p.add_argument("--exclude-lines", type=line_list, default=[], metavar="L[,L...]",
+                   help="file lines (as pmcal's messages give them) whose rows are left out, e.g. 12,40")
+    p.add_argument("--scale-std", action="store_true",
+                   help="report standard errors (and the covariance written) scaled by the residuals, "
+                        "std * sqrt(chi2/dof) per leg, instead of those of the stated noise; the report holds both")
     p.add_argument("--json", action="store_true", help="print the report as one JSON document")
     p.add_argument("-o", "--output", required=True, metavar="CALIBRATED.json",
                    help="parameter file to write (values, std, covariance and the report)")
@@ -87,7 +102,8 @@ def register(sub) -> None:
     add_repeat_tolerance(p)
     p.add_argument("--margin", type=float, default=None, metavar="M",
                    help="conditioning margin of the evaluation workspace; default the plugin's")
-    p.add_argument("--points", type=int, default=500, metavar="N", help="about N workspace grid points; default 500")
+    p.add_argument("--points", type=count(1, "workspace points"), default=500, metavar="N",
+                   help="about N workspace grid points; default 500")
     p.add_argument("--plots", metavar="DIR", help="write a map of the expected error (needs matplotlib)")
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.set_defaults(func=cmd_evaluate)
@@ -133,21 +149,23 @@ def cmd_identify(args: argparse.Namespace) -> int:
     """Identify from a measurement file and write the calibrated parameter file."""
     from .._workflow import identify_measurements
 
+    refuse_overwriting(args.output, "-o", measurements=args.measurements, nominal_parameter=args.nominal,
+                       machine=getattr(args, "machine", None))
     model = model_from(args)
     nominal = _nominal(model, args.nominal)
     meas = read_measurements(args.measurements, model)
     setup = setup_from(args, model, read_setup_header(args.measurements))
     report = identify_measurements(model, meas, strategy=args.strategy, weighted=args.weighted, pooled=args.pooled,
                                    nominal=nominal, noise=_noise(model, args), margin=args.margin,
-                                   method=args.method, setup=setup)
+                                   method=args.method, setup=setup, outliers=args.outliers,
+                                   exclude_lines=args.exclude_lines, alpha=args.outlier_alpha,
+                                   scale_std=args.scale_std)
     doc = {"mechanism": model.name, **report.to_dict()}
     covariance = report.full_covariance if report.shared else report.covariance
     write_parameters(args.output, model, report.parameters, covariance=covariance, std=report.std,
                      extra={"report": doc}, shared=report.shared,
                      provenance=provenance_of(args, model, measurements=args.measurements, nominal=args.nominal))
-    for o in report.outliers:
-        print(f"pmcal identify: warning: {meas.source}, line {o['line']}: probable outlier for leg {o['leg']} "
-              f"(joint residual {o['residual']:.3g}, whitened above 4)", file=sys.stderr)
+    _warn_identify(meas.source, report, len(meas) - len(report.excluded_lines))
     for leg in doc["legs"]:
         if not leg["converged"]:
             print(f"pmcal identify: warning: leg {leg['leg']} did not converge ({leg['status']}); "
@@ -167,6 +185,24 @@ def cmd_identify(args: argparse.Namespace) -> int:
             print(f"shared {p['name']:14s} [{p['unit']}] nominal {p['nominal']:12.6g}  estimated {p['estimated']:12.8g}  {std}")
         print(f"wrote {args.output}")
     return 0 if report.success else 1
+
+
+def _warn_identify(source: str, report, rows: int) -> None:
+    """The rows rejected, the probable outliers kept and the statistics' warnings, one line each (stderr)."""
+    for r in report.rejected:
+        where = f"line {r['line']}" if r["line"] is not None else f"row {r['row']}"
+        print(f"pmcal identify: warning: {source}, {where}: rejected as an outlier for leg {r['leg']} (joint residual "
+              f"{r['residual']:.3g} {r['unit']}, normalised {r['statistic']:.3g} above the critical {r['critical']:.3g} "
+              f"of the outlier test at {report.outlier_test['alpha']:g} over {r['rows']} rows)", file=sys.stderr)
+    if report.rejected:
+        print(f"pmcal identify: warning: {source}: identified from {rows - len(report.rejected)} of {rows} rows "
+              f"({len(report.rejected)} rejected, largest residual first; --outliers keep uses them all)", file=sys.stderr)
+    for o in report.outliers:
+        where = f"line {o['line']}" if o["line"] is not None else f"row {o['row']}"
+        print(f"pmcal identify: warning: {source}, {where}: probable outlier for leg {o['leg']} "
+              f"(joint residual {o['residual']:.3g}, whitened above 4)", file=sys.stderr)
+    for c in report.checks:
+        print(f"pmcal identify: warning: {c['message']}", file=sys.stderr)
 
 
 def _plot(directory: str, model, grid, err) -> str | None:
