@@ -231,12 +231,12 @@ def check_covariance(src: str, M: np.ndarray, names: list[str]) -> None:
     asym = np.abs(M - M.T) / np.outer(scale, scale)
     if asym.max(initial=0.0) > 1e-9:
         i, j = np.unravel_index(int(np.argmax(asym)), asym.shape)
-        raise ParameterFileError(f"{src}: covariance is not symmetric: [{names[i]}, {names[j]}] = {M[i, j]!r} but "
-                                 f"[{names[j]}, {names[i]}] = {M[j, i]!r}")
+        raise ParameterFileError(f"{src}: covariance is not symmetric: [{names[i]}, {names[j]}] = {float(M[i, j])!r} but "
+                                 f"[{names[j]}, {names[i]}] = {float(M[j, i])!r}")
     neg = np.flatnonzero(np.diag(M) < 0)
     if neg.size:
         i = int(neg[0])
-        raise ParameterFileError(f"{src}: covariance has a negative variance for {names[i]} ({M[i, i]!r}); "
+        raise ParameterFileError(f"{src}: covariance has a negative variance for {names[i]} ({float(M[i, i])!r}); "
                                  "a variance is a squared standard error")
     corr = M / np.outer(scale, scale)
     lam, V = np.linalg.eigh(0.5 * (corr + corr.T))

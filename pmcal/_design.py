@@ -448,7 +448,7 @@ def _run_start(
 def _singular_error(blocks: np.ndarray, rank: int, vt: np.ndarray, what: str) -> IdentifiabilityError:
     p, _, n = blocks.shape
     pool_rank = _rank(blocks.reshape(-1, n))
-    null = vt[-1] if vt.shape[0] == n else np.linalg.svd(blocks.reshape(-1, n))[2][-1]
+    null = vt[-1] if vt.shape[0] == n else np.linalg.svd(blocks.reshape(-1, n), full_matrices=False)[2][-1]
     involved = np.flatnonzero(np.abs(null) > 1e-6 * np.abs(null).max())
     return IdentifiabilityError(
         f"the best {what} from {p} candidates has rank {rank} < n = {n} parameters: the "

@@ -548,10 +548,25 @@ def _reject_constant(name: str):
     raise ValueError(f"{name} is not a finite number")
 
 
+def _load_json(src: str, text: str) -> Any:
+    """Parse a parameter file's JSON; every failure (syntax, NaN, nesting too deep) as a ParameterFileError."""
+    try:
+        return json.loads(text, parse_constant=_reject_constant)
+    except RecursionError:
+        raise ParameterFileError(f"{src}: not a valid JSON parameter file: nested too deeply") from None
+    except (json.JSONDecodeError, ValueError) as exc:
+        raise ParameterFileError(f"{src}: not a valid JSON parameter file: {exc}") from exc
+
+
 def _finite(src: str, where: str, value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParameterFileError(f"{src}: {where}: {value!r} is not a number")
-    value = float(value)
+        text = repr(value)
+        raise ParameterFileError(f"{src}: {where}: {text if len(text) <= 60 else text[:57] + '...'} is not a number")
+    try:
+        value = float(value)
+    except OverflowError:
+        raise ParameterFileError(f"{src}: {where}: a number of {len(str(value))} digits is not a finite number "
+                                 "(beyond the double-precision range)") from None
     if not math.isfinite(value):
         raise ParameterFileError(f"{src}: {where}: {value!r} is not a finite number")
     return value
@@ -580,11 +595,7 @@ def read_parameters(path: str | os.PathLike, model: KinematicModel) -> tuple[Par
         mechanism's, a non-finite number, or a malformed covariance.
     """
     src = str(path)
-    text = _read_text(path, ParameterFileError)
-    try:
-        doc = json.loads(text, parse_constant=_reject_constant)
-    except (json.JSONDecodeError, ValueError) as exc:
-        raise ParameterFileError(f"{src}: not a valid JSON parameter file: {exc}") from exc
+    doc = _load_json(src, _read_text(path, ParameterFileError))
     if not isinstance(doc, dict):
         raise ParameterFileError(f"{src}: expected a JSON object with \"format\": {PARAMETER_FORMAT!r}")
     if doc.get("format") != PARAMETER_FORMAT:
@@ -652,10 +663,7 @@ def read_shared(path: str | os.PathLike) -> list[dict[str, Any]]:
         On a malformed ``shared`` list or a non-finite value.
     """
     src = str(path)
-    try:
-        doc = json.loads(_read_text(path, ParameterFileError), parse_constant=_reject_constant)
-    except (json.JSONDecodeError, ValueError) as exc:
-        raise ParameterFileError(f"{src}: not a valid JSON parameter file: {exc}") from exc
+    doc = _load_json(src, _read_text(path, ParameterFileError))
     entries = doc.get("shared") if isinstance(doc, dict) else None
     if entries is None:
         return []
@@ -689,5 +697,8 @@ def _read_covariance(src: str, model: KinematicModel, cov_doc: Any, shared: Sequ
     for i, r in enumerate(matrix):
         for j, v in enumerate(r):
             M[i, j] = _finite(src, f"covariance [{order[i]}, {order[j]}]", v)
+    from ._checks import check_covariance
+
+    check_covariance(src, M, order)
     perm = [order.index(n) for n in legs_names]
     return M[np.ix_(perm, perm)]

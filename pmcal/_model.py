@@ -51,7 +51,7 @@ def _as_poses(poses, m: int, names=None) -> np.ndarray:
 
 
 def _inverse_condition(A: np.ndarray) -> np.ndarray:
-    """s_min / s_max of a stack of matrices ``(N, a, b)``; closed form for 2 x 2."""
+    """s_min / s_max of a stack of matrices ``(N, a, b)``; closed form for 2 x 2; 0 where an entry is not finite."""
     if A.shape[1:] == (2, 2):
         a, b, c, d = A[:, 0, 0], A[:, 0, 1], A[:, 1, 0], A[:, 1, 1]
         fro = a * a + b * b + c * c + d * d
@@ -60,9 +60,13 @@ def _inverse_condition(A: np.ndarray) -> np.ndarray:
         smax2 = 0.5 * (fro + disc)
         with np.errstate(all="ignore"):
             return np.where(smax2 > 0, det / smax2, 0.0)
-    s = np.linalg.svd(A, compute_uv=False)
-    with np.errstate(all="ignore"):
-        return np.where(s[:, 0] > 0, s[:, -1] / s[:, 0], 0.0)
+    out = np.zeros(A.shape[0])
+    finite = np.isfinite(A).all(axis=(1, 2))  # a singular pose's inf/NaN entries: index 0 (LAPACK refuses them)
+    if finite.any():
+        s = np.linalg.svd(A[finite], compute_uv=False)
+        with np.errstate(all="ignore"):
+            out[finite] = np.where(s[:, 0] > 0, s[:, -1] / s[:, 0], 0.0)
+    return out
 
 
 def _describe_indices(idx: np.ndarray, limit: int = 5) -> str:

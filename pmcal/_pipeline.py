@@ -409,10 +409,15 @@ class CalibrationProtocol:
             self._check_rows_fix_poses(model)
         get_criterion(criterion)
         n_free = int(model.free.sum())
-        if int(poses_per_leg) < n_free:
+        rows = self.strategy.rows_per_leg(model, int(poses_per_leg))
+        leg, fewest = min(rows.items(), key=lambda kv: kv[1])
+        if int(poses_per_leg) < 1 or fewest < n_free:
+            per_pose = max(fewest / max(int(poses_per_leg), 1), 1.0)
             raise DataError(
-                f"{poses_per_leg} poses per leg cannot identify {n_free} parameters per leg; "
-                f"use at least {n_free} (two to three times as many is the rule of thumb)"
+                f"{poses_per_leg} poses per leg cannot identify {n_free} parameters per leg: with the "
+                f"{self.strategy.name} strategy leg {leg} gets {fewest} rows; use at least "
+                f"{max(1, int(np.ceil(n_free / per_pose)))} poses per leg (two to three times as many rows as "
+                "parameters is the rule of thumb)"
             )
         self.model = model
         self.estimator = get_estimator(method, weighted=weighted)
@@ -672,11 +677,16 @@ class CalibrationProtocol:
         except UnreachablePoseError as exc:
             if measurements.lines is None:
                 raise
-            where = ""
-            if exc.indices is not None and len(exc.indices):
-                where = f", {_where(measurements, int(rows[int(exc.indices[0])]))}"
-            raise UnreachablePoseError(f"{measurements.source}{where}: during identification: {exc}", leg=exc.leg,
-                                       indices=exc.indices) from exc
+            if exc.indices is None or not len(exc.indices):
+                raise UnreachablePoseError(f"{measurements.source}: during identification: {exc}", leg=exc.leg,
+                                           indices=exc.indices) from exc
+            bad = [int(rows[int(i)]) for i in exc.indices]  # the problem's rows -> the file's lines
+            pose = ", ".join(f"{c}={v!r}" for c, v in zip(self.model.pose_names, measurements.poses[bad[0]].tolist()))
+            more = (f"; {len(bad)} such rows, on lines {', '.join(str(int(measurements.lines[b])) for b in bad[:8])}"
+                    + (" ..." if len(bad) > 8 else "") if len(bad) > 1 else "")
+            raise UnreachablePoseError(
+                f"{_where(measurements, bad[0])}: leg {exc.leg!r} of {self.model.name} cannot reach the measured pose "
+                f"({pose}, SI units) with the starting parameters{more}", leg=exc.leg, indices=np.array(bad)) from exc
 
     def _execute(self, g: nx.DiGraph, handlers: dict[str, Callable[[str, Any, dict], Future]]) -> dict[str, Any]:
         """Run the graph's nodes in a deterministic order; each handler returns a future."""

@@ -131,17 +131,22 @@ def row_statistics(problem: JointSpaceProblem, weighted: bool) -> tuple[np.ndarr
     e, C, S, reached = problem.evaluate(problem.start())
     e, S = e[0], S[0]
     A = problem.stacked(C)[0]  # (N, L, p)
+    from ._covariance import inverse_spd
+
     if weighted:
         Si = np.linalg.inv(S)
-        cov = np.linalg.inv(np.einsum("nip,nij,njq->pq", A, Si, A))
+        cov = inverse_spd(np.einsum("nip,nij,njq->pq", A, Si, A))
         V = S - np.einsum("nip,pq,njq->nij", A, cov, A)
     else:
-        Hinv = np.linalg.inv(np.einsum("nip,niq->pq", A, A))
+        Hinv = inverse_spd(np.einsum("nip,niq->pq", A, A))
         cov = Hinv @ np.einsum("nip,nij,njq->pq", A, S, A) @ Hinv
         K = np.einsum("nip,pq,njq->nij", A, Hinv, A)
         KS = K @ S
         V = S - KS - np.swapaxes(KS, -1, -2) + np.einsum("nip,pq,njq->nij", A, cov, A)
     V = 0.5 * (V + np.swapaxes(V, -1, -2))
+    if not np.isfinite(V).all():  # a singular fit: no test (the caller refuses the fit)
+        N = e.shape[0]
+        return np.full(N, np.nan), np.zeros(N, int), 1.0, e
     lam, U = np.linalg.eigh(V)
     scale = np.einsum("nii->n", S)[:, None]
     live = lam > 1e-9 * scale  # a direction of leverage 1 carries no test
@@ -201,6 +206,19 @@ def _flagged(protocol: CalibrationProtocol, measurements: Measurements, result: 
     return out
 
 
+def _check_solution(result: CalibrationResult, src: str) -> None:
+    """Refuse a fit that ended where its covariance is not finite (a singular point: no calibration)."""
+    from .exceptions import ConvergenceError
+
+    for lo in result.legs:
+        ident = lo.identification
+        if not np.isfinite(ident.cov).all():
+            raise ConvergenceError(
+                f"{src}: leg(s) {', '.join(ident.legs)}: the identification ended at a singular point ({ident.status}; "
+                "its covariance there is not finite): it diverged; check the measurements (units, swapped or "
+                "reversed joint readings, outliers) and the starting parameters")
+
+
 def _where(measurements: Measurements, flag: dict[str, Any]) -> str:
     return f"line {flag['line']}" if flag["line"] is not None else f"row {flag['row']}"
 
@@ -255,6 +273,7 @@ def robust_calibrate(protocol: CalibrationProtocol, measurements: Measurements, 
     for iteration in range(len(measurements) + 1):
         current = measurements.subset(keep)
         result = protocol.calibrate(current, initial=initial)
+        _check_solution(result, src)
         if policy == "keep" or protocol.coupled:
             return result, current, rejected
         flags = _flagged(protocol, current, result, test)

@@ -211,6 +211,22 @@ class Strategy(ABC):
         g.add_edge(previous, "evaluate")
         return g
 
+    def rows_per_leg(self, model: KinematicModel, poses_per_leg: int) -> dict[str, int]:
+        """How many rows each leg's identification gets from the designs of ``poses_per_leg``.
+
+        A leg uses the poses of the tasks designed for it, or of every task when the strategy
+        reads every encoder at every pose (traditional, pooled): ``poses_per_leg * n_legs``
+        common poses give each leg that many rows.
+
+        Returns
+        -------
+        dict of str to int
+            Per leg name, its rows.
+        """
+        tasks = self.design_tasks(model, max(int(poses_per_leg), 0))
+        return {leg: sum(t.n_poses for t in tasks if k in t.legs or self.reads_every_encoder)
+                for k, leg in enumerate(model.legs)}
+
     def check_rows(self, model: KinematicModel, measurements: Measurements) -> None:
         """Refuse measurements that give some leg fewer rows than its free parameters.
 

@@ -160,7 +160,7 @@ def validate_measurements(model: KinematicModel, measurements: Measurements, *, 
         i = int(np.flatnonzero(~inside)[0])
         raise WorkspaceError(
             f"{_where(measurements, i)}: pose ({_pose_text(model, poses[i])}) lies outside the usable "
-            f"workspace {ws.describe()} (SI units) and is not usable with conditioning margin "
+            f"workspace ({ws.text()}) and is not usable with conditioning margin "
             f"{CHECK_FRACTION * margin:g} either ({int((~inside).sum())} such pose(s))"
         )
     for k, leg in enumerate(model.legs):

@@ -190,6 +190,42 @@ class Workspace(ABC):
     def describe(self) -> dict[str, Any]:
         """JSON-ready description (at least ``type`` and ``margin``)."""
 
+    def text(self) -> str:
+        """The workspace in words for messages (SI units): :func:`workspace_text` of :meth:`describe`.
+
+        Returns
+        -------
+        str
+            ``"a disc of radius 0.46 m centred at (0, 1.28) m, conditioning margin 0.3"`` and the like.
+        """
+        return workspace_text(self.describe())
+
+
+def _g(v: Any) -> str:
+    return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+
+def workspace_text(desc: dict[str, Any]) -> str:
+    """A workspace description (:meth:`Workspace.describe`) in words, SI units.
+
+    Returns
+    -------
+    str
+        Discs and boxes in plain words; any other type as its keys and values.
+    """
+    margin = desc.get("margin")
+    tail = f", conditioning margin {_g(margin)}" if margin is not None else ""
+    if desc.get("type") == "disc" and "center" in desc and "radius" in desc:
+        c = ", ".join(_g(float(v)) for v in desc["center"])
+        return f"a disc of radius {_g(float(desc['radius']))} m centred at ({c}) m{tail}"
+    if desc.get("type") == "box" and isinstance(desc.get("bounds"), dict):
+        units = desc.get("units") or {}
+        sides = ", ".join(f"{name} in [{_g(float(lo))}, {_g(float(hi))}] {units.get(name, '')}".rstrip()
+                          for name, (lo, hi) in desc["bounds"].items())
+        return f"the usable part of the box {sides}{tail}"
+    rest = ", ".join(f"{k} {_g(v)}" for k, v in desc.items() if k not in ("type", "margin"))
+    return f"a {desc.get('type', 'workspace')} workspace ({rest}){tail}"
+
 
 @dataclass(frozen=True)
 class DiscWorkspace(Workspace):

@@ -243,8 +243,10 @@ def _brute_force_usable(P, params, margin):
         fq = -(u * dB).sum(axis=1)
         G[:, k, :] = -u / fq[:, None]
         D[:, k, :] = u
-    s = np.linalg.svd(G, compute_uv=False)
-    cond = s[:, 1] / s[:, 0]
+    finite = np.isfinite(G).all(axis=(1, 2))  # unreachable poses hold inf/NaN: LAPACK (numpy >= 2.5) refuses them
+    s = np.ones((len(G), 2))
+    s[finite] = np.linalg.svd(G[finite], compute_uv=False)
+    cond = np.where(finite, s[:, 1] / s[:, 0], 0.0)
     sign = np.sign(np.linalg.det(D))
     return ok & (cond >= margin) & (cond > 0) & (sign == sign[np.argmin(np.hypot(x, y - 1.2))])
 

@@ -42,6 +42,9 @@ def register(sub) -> None:
 
 def cmd_export(args: argparse.Namespace) -> int:
     """Read the parameter file and write the export."""
+    from ._checks import refuse_overwriting
+
+    refuse_overwriting(args.output, "-o", parameter=args.params, machine=getattr(args, "machine", None))
     exporter = get_exporter(args.format)  # an unknown format is one line naming the known ones
     model = model_from(args)
     params, cov = read_parameters(args.params, model)

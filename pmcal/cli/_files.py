@@ -117,6 +117,7 @@ def cmd_design(args: argparse.Namespace) -> int:
     """Design a plan and write it."""
     from .._workflow import design_plan  # the library is imported by the command that uses it (fast start-up)
 
+    refuse_overwriting(args.output, "-o", nominal_parameter=args.nominal, machine=getattr(args, "machine", None))
     model = model_from(args)
     nominal = _nominal(model, args.nominal)
     setup = setup_from(args, model)
@@ -184,6 +185,10 @@ def cmd_identify(args: argparse.Namespace) -> int:
             std = f"std {p['std']:.2g}" if p["identified"] else "held"
             print(f"shared {p['name']:14s} [{p['unit']}] nominal {p['nominal']:12.6g}  estimated {p['estimated']:12.8g}  {std}")
         print(f"wrote {args.output}")
+    if any(c["kind"] == "readings" for c in report.checks):
+        print(f"pmcal identify: warning: the readings look mislabelled (see above); {args.output} holds this "
+              "calibration; exit status 1", file=sys.stderr)
+        return 1
     return 0 if report.success else 1
 
 
@@ -240,6 +245,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     """Evaluate a calibrated parameter file."""
     from .._workflow import evaluate_parameters, predicted_error_map
 
+    if args.plots:
+        output_folder(args.plots, "--plots")
     model = model_from(args)
     params, cov = read_parameters(args.params, model)
     meas = read_measurements(args.measurements, model) if args.measurements else None

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from .._report import write_report
+from ._checks import count
 from ._model_args import add_mechanism_arguments, add_repeat_tolerance, model_from, provenance_of
 
 
@@ -29,7 +30,8 @@ def register(sub) -> None:
     add_repeat_tolerance(p)
     p.add_argument("--margin", type=float, default=None, metavar="M",
                    help="conditioning margin of the workspace the prediction covers; default the calibration's")
-    p.add_argument("--points", type=int, default=1500, metavar="N", help="about N workspace points; default 1500")
+    p.add_argument("--points", type=count(1, "workspace points"), default=1500, metavar="N",
+                   help="about N workspace points; default 1500")
     p.add_argument("--title", default=None, help="the report's title")
     p.add_argument("-o", "--output", required=True, metavar="REPORT.html", help="HTML file to write")
     p.set_defaults(func=cmd_report)
@@ -37,6 +39,11 @@ def register(sub) -> None:
 
 def cmd_report(args: argparse.Namespace) -> int:
     """Write the report."""
+    from ._checks import refuse_overwriting
+
+    for m in [*args.measurements, *args.held_out]:
+        refuse_overwriting(args.output, "-o", measurement=m)
+    refuse_overwriting(args.output, "-o", parameter=args.params, machine=getattr(args, "machine", None))
     model = model_from(args)
     inputs = {"parameters": args.params}
     prov = provenance_of(args, model, **inputs)

@@ -23,6 +23,7 @@ from .._registry import build_model
 from .._strategies import STRATEGIES as STRATEGY_TABLE
 from .._types import NoiseModel
 from ..exceptions import DataError
+from ._checks import count, output_folder, refuse_overwriting, seed
 from ._choices import add_criterion, add_method, add_strategy
 from ._model_args import add_mechanism_arguments, model_from, provenance_of, sigmas
 from ._setup_args import add_setup_arguments, setup_from
@@ -45,8 +46,9 @@ def _common(p: argparse.ArgumentParser, *, strategy: bool) -> None:
     p.add_argument("--poses-per-leg", type=int, default=18, metavar="N",
                    help="poses designed per leg; the traditional strategy designs N * legs common poses, "
                         "so both measure as many poses (default: 18)")
-    p.add_argument("--seed", type=int, default=0, metavar="S",
-                   help="seed of every random draw: candidate poses, noise, real parameters (default: 0)")
+    p.add_argument("--seed", type=seed, default=0, metavar="S",
+                   help="seed of every random draw: candidate poses, noise, real parameters (an integer >= 0; "
+                        "default: 0)")
     p.add_argument("--noise", type=float, default=None, metavar="SIGMA",
                    help="standard deviation of the measurement noise, the same for every pose coordinate "
                         "(m or rad) and joint reading (rad or m, as the joint); default: the plugin's noise model (or "
@@ -74,7 +76,7 @@ def _common(p: argparse.ArgumentParser, *, strategy: bool) -> None:
     p.add_argument("--executor", choices=EXECUTORS, default="serial",
                    help="where tasks run: serial (default), a local process pool, or a Dask cluster; "
                         "the same seed gives the same numbers on every executor")
-    p.add_argument("--workers", type=int, default=None, metavar="N",
+    p.add_argument("--workers", type=count(1, "workers"), default=None, metavar="N",
                    help="worker processes for --executor process|dask (default: the CPU count)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="join an existing Dask scheduler (tcp://host:port) instead of starting a local cluster")
@@ -122,7 +124,8 @@ def register(sub) -> None:
     )
     p.add_argument("--out", type=Path, default=Path("pmcal-demo"), metavar="DIR",
                    help="folder the figures are written to (default: ./pmcal-demo)")
-    p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of every random draw (default: 0)")
+    p.add_argument("--seed", type=seed, default=0, metavar="S",
+                   help="seed of every random draw (an integer >= 0; default: 0)")
     p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
     p.add_argument("--quiet", action="store_true", help="print only one line per strategy")
     p.set_defaults(func=cmd_demo)
@@ -152,8 +155,11 @@ def _noise_dict(noise: NoiseModel) -> dict[str, Any]:
     return {"pose": float(pose) if pose.ndim == 0 else pose.tolist(), "joint": float(noise.joint)}
 
 
-def _check_counts(model: KinematicModel, poses_per_leg: int) -> None:
-    if poses_per_leg < model.n_params:
+def _check_counts(model: KinematicModel, poses_per_leg: int, strategies=("divide-and-conquer",)) -> None:
+    from .._strategies import get_strategy
+
+    rows = min(min(get_strategy(s).rows_per_leg(model, poses_per_leg).values()) for s in strategies)
+    if poses_per_leg < 1 or rows < model.n_params:
         raise DataError(
             f"--poses-per-leg {poses_per_leg} is fewer than the {model.n_params} parameters of each leg of "
             f"{model.name}: use at least {model.n_params} (two to three times as many is the rule of thumb)"
@@ -295,22 +301,25 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from .._studies import real_parameters, run_simulation
 
     model = model_from(args)
-    _check_counts(model, args.poses_per_leg)
+    strategies = list(COMPARED) if args.strategy == "both" else [args.strategy]
+    _check_counts(model, args.poses_per_leg, strategies)
     noise = _noise(model, args)
     real, real_info = real_parameters(model, args.real_sigma, args.seed)
-    strategies = list(COMPARED) if args.strategy == "both" else [args.strategy]
     setup = setup_from(args, model)
     if args.write_measurements is not None and len(strategies) != 1:
         raise DataError("--write-measurements writes one strategy's measurements: add --strategy "
                         f"{' or --strategy '.join(COMPARED)}")
+    refuse_overwriting(args.write_measurements, "--write-measurements", machine=getattr(args, "machine", None))
+    if args.plots is not None:
+        if not _have_matplotlib():
+            raise DataError("--plots needs matplotlib: pip install 'pmcal[plot]'")
+        output_folder(args.plots, "--plots")  # before the work: a file or an unwritable folder is refused now
     with make_executor(args.executor, workers=args.workers, scheduler=args.scheduler) as executor:
         results = run_simulation(model, strategies, poses_per_leg=args.poses_per_leg, seed=args.seed, noise=noise,
                                  real=real, margin=args.margin, weighted=args.weighted, pooled=args.pooled,
                                  criterion=args.criterion, method=args.method, executor=executor, setup=setup)
     figures: list[str] = []
     if args.plots is not None:
-        if not _have_matplotlib():
-            raise DataError("--plots needs matplotlib: pip install 'pmcal[plot]'")
         figures = _plots(model, results, args.plots)
     if args.write_measurements is not None:
         from .._io import write_measurements
@@ -437,6 +446,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from .._studies import real_parameters, run_simulation
 
     t0 = time.perf_counter()
+    if _have_matplotlib():
+        output_folder(args.out, "--out")  # before the work: a file or an unwritable folder is refused now
     model = build_model(_DEMO_MECHANISM)
     noise = NoiseModel(pose=_DEMO_SIGMA, joint=_DEMO_SIGMA)
     real, real_info = real_parameters(model, None, args.seed)

@@ -52,11 +52,12 @@ _FAST_MIN_MARGIN = 1e-3
 
 def _inverse_condition(G: np.ndarray) -> np.ndarray:
     """``s_min / s_max`` of a stack ``(N, 6, 6)`` of matrices (SVD), 0 where undefined."""
-    if G.shape[0] == 0:
-        return np.zeros(0)
-    s = np.linalg.svd(G, compute_uv=False)
-    with np.errstate(all="ignore"):
-        c = np.where(s[:, 0] > 0, s[:, -1] / s[:, 0], 0.0)
+    c = np.zeros(G.shape[0])
+    finite = np.isfinite(G).all(axis=(1, 2))  # numpy >= 2.5 refuses inf/NaN in an SVD: those poses get 0
+    if finite.any():
+        s = np.linalg.svd(G[finite], compute_uv=False)
+        with np.errstate(all="ignore"):
+            c[finite] = np.where(s[:, 0] > 0, s[:, -1] / s[:, 0], 0.0)
     return np.where(np.isfinite(c), c, 0.0)
 
 
