@@ -39,7 +39,7 @@ def coupled_problem(n_legs: int, poses_per_leg: int = 12, seed: int = 0) -> Coup
     y, *_ = mm.evaluate(poses, shared.real, np.zeros((0, 2)))
     noise = NoiseModel(1e-5, 1e-5)
     joints = np.zeros((N, n_legs))
-    q, _ = model._inverse_leg(poses, model.nominal.array[tags], None)
+    q, _ = model._inverse_leg(poses, model.nominal.array[tags], None, tags)
     joints[np.arange(N), tags] = q + rng.normal(0, 1e-5, N)
     gauge = structural_gauge(model, setup)
     return CoupledProblem(model, setup, y + rng.normal(0, 1e-5, y.shape), joints, tags, "own", model.nominal.array,

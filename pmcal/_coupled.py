@@ -181,7 +181,7 @@ class CoupledProblem:
 
     def _legs(self, r: np.ndarray, phi: np.ndarray, rows: np.ndarray, leg: np.ndarray):
         """Whitened joint residuals and Jacobians of leg ``leg[i]`` at row ``rows[i]`` (one call)."""
-        q, ok = self.model._inverse_leg(r[rows], phi, None)
+        q, ok = self.model._inverse_leg(r[rows], phi, None, leg)
         C, G = self.model._jacobians(r[rows], q, phi)
         e = (self.joints[rows, leg] - q) / self.sigma_q
         return e, C / self.sigma_q, G / self.sigma_q, ok & np.isfinite(C).all(axis=-1) & np.isfinite(G).all(axis=-1)
@@ -219,7 +219,7 @@ class CoupledProblem:
         """A sentence naming a leg and a row that cannot be evaluated at ``z``."""
         x, _, r = self.unpack(z)
         for k in range(self.L):
-            q, ok = self.model._inverse_leg(r, x[k], None)
+            q, ok = self.model._inverse_leg(r, x[k], None, k)
             if not ok.all():
                 return f"leg {self.model.legs[k]!r} cannot reach the estimated pose of row {int(np.flatnonzero(~ok)[0])}"
         return "the measurement model is not finite at some row"
@@ -632,7 +632,7 @@ def _joint_jacobian(model, r: np.ndarray, x: np.ndarray, problem: CoupledProblem
     """``dq/dphi`` of every leg at the estimated poses, NaN where a leg is not read."""
     C = np.full((problem.N, problem.L, problem.n), np.nan)
     for k in range(problem.L):
-        q, ok = model._inverse_leg(r, x[k], None)
+        q, ok = model._inverse_leg(r, x[k], None, k)
         Ck, _ = model._jacobians(r, q, x[k])
         read = np.isin(np.arange(problem.N), problem.all) | (problem.tags == k)
         C[read, k] = Ck[read]

@@ -87,7 +87,7 @@ def batch_positioning_rms(model: KinematicModel, targets, estimates: np.ndarray,
     q = np.empty((T, G, model.n_legs))
     ok = np.ones(T, bool)
     for k in range(model.n_legs):
-        q[..., k], reached = model._inverse_leg(grid, estimates[:, k], None)
+        q[..., k], reached = model._inverse_leg(grid, estimates[:, k], None, k)
         ok &= reached.all(axis=1)
     q[~ok] = model.inverse(targets, model.nominal)  # placeholder commands, NaN results below
     if all(tr is truths[0] for tr in truths):

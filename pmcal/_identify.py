@@ -390,7 +390,7 @@ class JointSpaceProblem:
         G = np.empty((T, N, L, self.model.n_pose))
         reached = np.empty((T, N, L), bool)
         for i in range(L):
-            q, ok = self.model._inverse_leg(self.poses, x[:, i], None)
+            q, ok = self.model._inverse_leg(self.poses, x[:, i], None, self.legs[i])
             Ci, Gi = self.model._jacobians(self.poses, q, x[:, i])
             e[..., i] = self.joints[..., i] - q
             C[..., i, :] = Ci

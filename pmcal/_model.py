@@ -50,6 +50,10 @@ def _as_poses(poses, m: int, names=None) -> np.ndarray:
     return arr
 
 
+#: Largest |f(r, q, phi)| (the constraint's own SI units) a closed-form IK reading may leave.
+IK_CHECK_TOLERANCE = 1e-7
+
+
 def _inverse_condition(A: np.ndarray) -> np.ndarray:
     """s_min / s_max of a stack of matrices ``(N, a, b)``; closed form for 2 x 2; 0 where an entry is not finite."""
     if A.shape[1:] == (2, 2):
@@ -120,6 +124,8 @@ class KinematicModel:
         self.joint_limits = np.array([getattr(d, "joint_limits", None) or (-np.inf, np.inf) for d in spec.legs],
                                      dtype=float).reshape(self.n_legs, 2)
         self._workspaces: dict = {}
+        #: Per leg, its working modes' IK branches (:attr:`pmcal.LegData.modes`).
+        self._modes = tuple(dict(getattr(d, "modes", None) or {}) for d in spec.legs)
         # column scales of dq/dr for the conditioning index (angles as arc lengths)
         self._cond_scale = np.ones(self.n_pose)
         if spec.characteristic_length:
@@ -301,7 +307,7 @@ class KinematicModel:
         """
         k = self.leg_index(leg)
         poses = _as_poses(poses, self.n_pose)
-        q, ok = self._inverse_leg(poses, phi, branch)
+        q, ok = self._inverse_leg(poses, phi, branch, k)
         if not ok.all():
             bad = np.flatnonzero(~ok)
             raise UnreachablePoseError(
@@ -312,8 +318,39 @@ class KinematicModel:
             )
         return q
 
-    def _inverse_leg(self, poses: np.ndarray, phi, branch: str | None) -> tuple[np.ndarray, np.ndarray]:
-        """Joint readings ``(...,)`` and a reachability mask at poses ``(..., m)`` (any leading shape)."""
+    def leg_branch(self, leg: int | str, mode: str | None = None) -> str:
+        """The IK branch a leg takes in a working mode (default the spec's).
+
+        Mirror-image legs take different branches for one working mode (a 5R's left elbow turns
+        counter-clockwise from ``A -> P`` where the right one turns clockwise): a leg's
+        :attr:`pmcal.LegData.modes` maps the mode to its branch; without an entry the branch is
+        the mode's name.
+
+        Returns
+        -------
+        str
+            A name in the leg template's ``ik_branches``.
+        """
+        mode = mode or self.spec.working_mode
+        return self._modes[self.leg_index(leg)].get(mode, mode)
+
+    def _inverse_leg(self, poses: np.ndarray, phi, branch: str | None,
+                     leg: int | np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Joint readings ``(...,)`` and a reachability mask at poses ``(..., m)`` (any leading shape).
+
+        ``branch`` is a working mode (default the spec's), resolved to the IK branch of leg
+        ``leg`` (an index, or one per pose of a ``(N, m)`` array whose ``phi`` is ``(N, n)``); without
+        ``leg`` the mode's name is the branch.
+        """
+        if leg is not None and np.ndim(leg) == 1 and len({self.leg_branch(int(k), branch) for k in leg}) > 1:
+            legs = np.asarray(leg, int)
+            q, ok = np.zeros(poses.shape[:-1]), np.zeros(poses.shape[:-1], bool)
+            for name in dict.fromkeys(self.leg_branch(int(k), branch) for k in legs):
+                rows = np.flatnonzero([self.leg_branch(int(k), branch) == name for k in legs])
+                q[rows], ok[rows] = self._inverse_leg(poses[rows], np.asarray(phi)[rows], name)
+            return q, ok
+        if leg is not None and np.size(leg):
+            branch = self.leg_branch(int(np.ravel(leg)[0]), branch)
         branch = branch or self.spec.working_mode
         r, p = self._args(poses, phi)
         shape = poses.shape[:-1]
@@ -322,10 +359,33 @@ class KinematicModel:
                 q = np.broadcast_to(self.compiled.ik[branch](*r, *p), shape).astype(float)
                 ok = np.isfinite(q)
                 q = np.where(ok, q, 0.0)
+                self._check_closed_form(poses, q, phi, ok, branch, leg)
                 return q, ok
             seed_fn = self.compiled.seeds.get(branch)
             q = np.broadcast_to(seed_fn(*r, *p), shape).astype(float) if seed_fn else np.zeros(shape)
             return self._newton_q(poses, q, phi)
+
+    def _check_closed_form(self, poses: np.ndarray, q: np.ndarray, phi, ok: np.ndarray, branch: str, leg) -> None:
+        """Refuse a closed-form IK whose readings do not satisfy the leg's constraint (a wrong branch formula).
+
+        Raises
+        ------
+        PluginError
+            Naming the branch, the leg (when known), how far off and the first pose.
+        """
+        f = self._constraint(poses, q, phi)
+        bad = ok & ~(np.abs(f) <= IK_CHECK_TOLERANCE)
+        if not bad.any():
+            return
+        idx = np.unravel_index(int(np.argmax(bad)), bad.shape)
+        who = f"leg {self.legs[int(np.ravel(leg)[0])]!r}" if leg is not None and np.size(leg) else "a leg"
+        raise PluginError(
+            f"{self.name}: the closed-form inverse kinematics {branch!r} of {who} does not satisfy the leg's constraint "
+            f"at {int(bad.sum())} pose(s) (|f| up to {float(np.nanmax(np.abs(np.where(bad, f, 0.0)))):.3g}, tolerance "
+            f"{IK_CHECK_TOLERANCE:g}; first pose {dict(zip(self.pose_names, poses[idx].tolist()))}, SI units): the "
+            "branch's formula is wrong for these parameters (for instance a sign of a parameter that is zero, such as "
+            "a base joint on the axis the branch is named by); give each leg its branch (LegData.modes)"
+        )
 
     def _newton_q(self, poses, q, phi) -> tuple[np.ndarray, np.ndarray]:
         q = q.copy()
@@ -363,7 +423,11 @@ class KinematicModel:
 
         The legs' parameter vectors broadcast against the poses: the numbers of one call per leg.
         """
-        fn = self.compiled.ik.get(branch or self.spec.working_mode)
+        names = {self.leg_branch(k, branch) for k in range(self.n_legs)}
+        if len(names) != 1:  # legs on different branches: one call per leg
+            return None
+        name = names.pop()
+        fn = self.compiled.ik.get(name)
         phis = [np.asarray(self._leg_phi(params, k), dtype=float) for k in range(self.n_legs)]
         if fn is None or poses.ndim != 2 or not all(p.shape == (self.n_params,) for p in phis):
             return None
@@ -372,14 +436,17 @@ class KinematicModel:
             q = np.broadcast_to(fn(*[poses[:, i, None] for i in range(self.n_pose)], *P.T),
                                 (poses.shape[0], self.n_legs)).astype(float)
         ok = np.isfinite(q)
-        return np.where(ok, q, 0.0), ok
+        q = np.where(ok, q, 0.0)
+        for k in range(self.n_legs):
+            self._check_closed_form(poses, q[:, k], P[k], ok[:, k], name, k)
+        return q, ok
 
     def reachable(self, poses, params: ParameterSet) -> np.ndarray:
         """Boolean mask ``(N,)``: poses every leg can reach in the working mode."""
         poses = _as_poses(poses, self.n_pose)
         ok = np.ones(poses.shape[0], bool)
         for k in range(self.n_legs):
-            ok &= self._inverse_leg(poses, self._leg_phi(params, k), None)[1]
+            ok &= self._inverse_leg(poses, self._leg_phi(params, k), None, k)[1]
         return ok
 
     # -- forward kinematics ----------------------------------------------------------------------
@@ -631,7 +698,7 @@ class KinematicModel:
         q = np.zeros((n, self.n_legs))
         ok = np.ones(n, bool)
         for k in range(self.n_legs):
-            q[:, k], okk = self._inverse_leg(poses, self._leg_phi(params, k), None)
+            q[:, k], okk = self._inverse_leg(poses, self._leg_phi(params, k), None, k)
             ok &= okk
         return q, ok
 

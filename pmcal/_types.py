@@ -189,12 +189,19 @@ class LegData:
         prismatic joint, rad for a revolute one; ``-inf``/``inf`` for an open side). Usable
         workspaces keep only the poses whose joint commands lie within them, and the simulator
         and the plan never command outside them. None: no limit.
+    modes : Mapping[str, str], optional
+        Per working mode, the IK branch this leg takes, when it is not the mode's own name:
+        mirror-image legs take different branches for one mode (the planar 5R's left elbow turns
+        counter-clockwise from ``A -> P`` where the right one turns clockwise, whatever the base
+        frame). Keys are working modes (:attr:`MechanismSpec.working_mode`), values names in the
+        template's ``ik_branches``.
     """
 
     name: str
     nominal: Mapping[str, float]
     real: Mapping[str, float] | None = None
     joint_limits: tuple[float, float] | None = None
+    modes: Mapping[str, str] | None = None
 
 
 @dataclass(frozen=True)

@@ -128,7 +128,7 @@ def count_filters(model: KinematicModel | WorkspaceContext, poses, params: Param
     alive = np.ones(n, bool)
     unreached = []
     for k in range(kin.n_legs):
-        q[:, k], ok = kin._inverse_leg(p, params.array[k], None)
+        q[:, k], ok = kin._inverse_leg(p, params.array[k], None, k)
         if (~ok).any():
             unreached.append(f"leg {legs[k]!r} {int((~ok).sum())}")
         alive &= ok

@@ -63,6 +63,11 @@ def validate_spec(spec: MechanismSpec, plugin: str = "<unknown>") -> None:
     branches = [b.name for b in leg.ik_branches]
     if branches and spec.working_mode not in branches:
         raise SpecError(f"{where}: working mode {spec.working_mode!r} is not an IK branch; branches: {branches}")
+    for data in spec.legs:
+        for mode, branch_name in dict(getattr(data, "modes", None) or {}).items():
+            if branch_name not in branches:
+                raise SpecError(f"{where}, leg {data.name!r}: modes[{mode!r}] = {branch_name!r} is not an IK branch; "
+                                f"branches: {branches}")
     if not spec.legs:
         raise SpecError(f"{where}: no legs declared")
     if len(spec.legs) < len(spec.pose):

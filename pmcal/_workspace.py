@@ -793,7 +793,8 @@ def _disc_key(model, params, margin, axis_point, axis_direction, span, coarse, d
     except (TypeError, ValueError):
         return None
     return _cache.key_of(
-        "workspace-disc", kernel_key(spec), spec.working_mode, spec.characteristic_length,
+        "workspace-disc", kernel_key(spec), spec.working_mode, [dict(getattr(d, "modes", None) or {}) for d in spec.legs],
+        spec.characteristic_length,
         [c.unit for c in spec.pose], [base.newton_tol, base.newton_max_iter], list(params.legs), list(params.names),
         params.array.tolist(), options, [[repr(float(v)) for v in lim] for lim in base.joint_limits],
         _cache.source_digest("_workspace", "_model", "_usability"),

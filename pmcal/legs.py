@@ -165,9 +165,14 @@ def rr_dyad(pose: Sequence[Coordinate], *, rotation=None, anchor: str = "A", poi
     end ``t``: the end-effector point ``(x, y)`` or, with a 2 x 2 ``rotation``, the platform
     joint ``p + R B``.
 
-    The two IK branches are named for a mechanism symmetric about the axis ``x = 0``:
-    ``"elbows out"``, the elbow on the far side of the line ``A -> t`` from the axis, and
-    ``"elbows in"``. Parameters: ``l, L, Ax, Ay, (Bx, By), k, gamma`` (m, m, m, m, (m, m), 1, rad).
+    IK branches: ``"elbow counter-clockwise"`` (``theta = atan2(t - A) + alpha``: the crank
+    turned counter-clockwise from ``A -> t``, the elbow on its left) and ``"elbow clockwise"``,
+    whatever the base frame; and, for a mechanism symmetric about the axis ``x = 0``,
+    ``"elbows out"`` (the elbow on the far side of the line ``A -> t`` from the axis, chosen by
+    ``sign(Ax)``) and ``"elbows in"``. ``sign(Ax)`` is 0 for a base joint on the axis (a base frame
+    at ``A1``), where those two have no elbow side: give each leg its branch for the working
+    mode instead (``LegData(modes={"elbows out": "elbow counter-clockwise"})``; the planar 5R
+    plugin does). Parameters: ``l, L, Ax, Ay, (Bx, By), k, gamma`` (m, m, m, m, (m, m), 1, rad).
 
     Returns
     -------
@@ -196,7 +201,9 @@ def rr_dyad(pose: Sequence[Coordinate], *, rotation=None, anchor: str = "A", poi
             Parameter(gamma, "rad", f"encoder offset: theta = {gain} {joint} + {offset}"),
         ),
         constraint=(tip[0] - l * sympy.cos(theta) - Ax) ** 2 + (tip[1] - l * sympy.sin(theta) - Ay) ** 2 - L**2,
-        ik_branches=(IKBranch("elbows out", solution=(out - gamma) / k), IKBranch("elbows in", solution=(inside - gamma) / k)),
+        ik_branches=(IKBranch("elbows out", solution=(out - gamma) / k), IKBranch("elbows in", solution=(inside - gamma) / k),
+                     IKBranch("elbow counter-clockwise", solution=(sympy.atan2(dy, dx) + alpha - gamma) / k),
+                     IKBranch("elbow clockwise", solution=(sympy.atan2(dy, dx) - alpha - gamma) / k)),
         chain=(Joint(anchor, "R", actuated=True), Joint(elbow, "R"), Joint(point if tip_params else "P", "R")),
     )
 

@@ -177,7 +177,8 @@ def test_newton_inverse_kinematics_without_closed_form(model5r):
     x, y = sympy.symbols("x y", real=True)
     seeds = [pmcal.IKBranch("elbows out", seed=b.solution + 0.05) for b in planar5r.LEG.ik_branches[:1]]
     leg = dataclasses.replace(planar5r.LEG, ik_branches=tuple(seeds))
-    newton_model = pmcal.build_model(dataclasses.replace(planar5r.SPEC, name="newton-5r", leg=leg))
+    legs = tuple(dataclasses.replace(d, modes=None) for d in planar5r.SPEC.legs)  # the one branch, for every leg
+    newton_model = pmcal.build_model(dataclasses.replace(planar5r.SPEC, name="newton-5r", leg=leg, legs=legs))
     poses = model5r.workspace().sample(200, np.random.default_rng(6))
     assert np.abs(newton_model.inverse(poses, model5r.nominal) - model5r.inverse(poses, model5r.nominal)).max() < 1e-12
 

@@ -42,7 +42,7 @@ def test_rotations_numpy_equal_sympy_and_follow_the_convention():
 
 
 def test_the_gough_rotation_is_the_framework_one():
-    import pmcal_gough
+    from pmcal_plugins import gough as pmcal_gough
 
     assert pmcal_gough.rotation is rotation_rpy
 
@@ -62,7 +62,7 @@ def test_distance_leg_is_the_guide_and_gough_leg():
     gough = distance_leg(spatial, rotation=rotation_rpy(a, b, c), gain="g")
     assert gough.parameter_names == ("Ax", "Ay", "Az", "Bx", "By", "Bz", "rho0", "g")
     assert [j.kind for j in gough.chain] == ["U", "P", "S"]
-    import pmcal_gough
+    from pmcal_plugins import gough as pmcal_gough
 
     assert pmcal_gough.make_spec(gain=True).leg == gough
 
@@ -80,7 +80,7 @@ def test_cable_and_dyad_legs():
     q_ = model.inverse(poses, model.nominal)
     np.testing.assert_allclose(0.5 + 0.02 * q_, np.hypot(poses[:, 0, None] - [-0.4, 0.4], poses[:, 1, None]),
                                rtol=1e-15)
-    import pmcal_planar5r
+    from pmcal_plugins import planar5r as pmcal_planar5r
 
     assert rr_dyad(pmcal_planar5r.POSE) == pmcal_planar5r.LEG
     with pytest.raises(pmcal.SpecError, match="planar"):
@@ -100,7 +100,7 @@ def _disc(context):
 
 
 def test_symmetric_legs_place_pairs_and_single_legs():
-    import pmcal_gough
+    from pmcal_plugins import gough as pmcal_gough
 
     spec = pmcal_gough.SPEC
     legs = symmetric_legs(spec.leg, 3, pairs=True, base_radius=0.5, platform_radius=0.3,
@@ -200,8 +200,8 @@ def test_bad_joint_limits_are_refused_at_registration(model5r):
 
 
 def test_families_build_their_members(model5r):
-    import pmcal_gough
-    import pmcal_planar5r
+    from pmcal_plugins import gough as pmcal_gough
+    from pmcal_plugins import planar5r as pmcal_planar5r
 
     for spec in (pmcal_gough.SPEC, pmcal_planar5r.SPEC, pmcal_gough.make_spec(gain=True)):
         assert spec.family.spec() == spec  # the registered spec is its family's member for its own values
@@ -217,7 +217,7 @@ def test_families_build_their_members(model5r):
 
 
 def test_a_gough_of_another_size_passes_the_kit():
-    import pmcal_gough
+    from pmcal_plugins import gough as pmcal_gough
 
     spec = pmcal_gough.SPEC.family.spec(base_radius=0.67, platform_radius=0.29, base_half_angle=0.08726646259971647,
                                         platform_half_angle=0.08726646259971647, stroke=0.24)

@@ -11,8 +11,10 @@ The parameters of each leg are ``l, L, Ax, Ay, k, gamma`` (m, m, m, m, 1, rad).
 Modes, fixed through design, identification and evaluation:
 
 * **working mode "elbows out"**: each elbow ``B`` lies on the far side of the line ``A P``
-  from the symmetry axis ``x = 0`` (leg 1, on the left, bends counter-clockwise from
-  ``A->P``; leg 2 clockwise);
+  from the symmetry axis (leg 1, on the left, bends counter-clockwise from ``A->P``; leg 2
+  clockwise). Each leg states its branch (``LegData.modes``), so the mode does not depend on
+  where the base frame is: with the frame at ``A1`` (``Ax = 0``) the inverse kinematics is the
+  same;
 * **assembly mode "end effector above the elbows"**: ``P`` lies to the left of ``B1 -> B2``,
   i.e. above the elbows for the nominal design.
 
@@ -46,8 +48,8 @@ q = sympy.Symbol("q", real=True)
 l, L, Ax, Ay, k, gamma = sympy.symbols("l L Ax Ay k gamma", real=True)
 POSE = (Coordinate(x, "m", "end-effector x, base frame"), Coordinate(y, "m", "end-effector y, base frame"))
 
-#: The leg, Eq. 9 and Eq. 11; IK closed form, elbows out:
-#: theta = atan2(y-Ay, x-Ax) - sign(Ax) * acos((d^2 + l^2 - L^2) / (2 l d)).
+#: The leg, Eq. 9 and Eq. 11; IK closed form, elbows out: theta = atan2(y-Ay, x-Ax) +- acos((d^2 + l^2 - L^2) / (2 l d)),
+#: + (counter-clockwise) for leg 1, - (clockwise) for leg 2 (each leg's ``modes``).
 LEG = rr_dyad(POSE)
 theta = k * q + gamma  # Eq. 9
 constraint = LEG.constraint  # Eq. 11
@@ -87,6 +89,10 @@ def workspace(context: pmcal.WorkspaceContext) -> pmcal.DiscWorkspace:
     return pmcal.maximal_inscribed_disc(context, context.nominal, context.margin, axis_point=(0.0, 0.0), span=span)
 
 
+#: Each leg's branch of the working modes: the left leg's elbow turns counter-clockwise from A -> P when out.
+_MODES = {"1": {"elbows out": "elbow counter-clockwise", "elbows in": "elbow clockwise"},
+          "2": {"elbows out": "elbow clockwise", "elbows in": "elbow counter-clockwise"}}
+
 _FAMILY = (("crank", "m", 0.75, "length l of the driven cranks"), ("link", "m", 1.1, "length L of the distal links"),
            ("half_distance", "m", 0.5, "half the distance between the base joints, at x = -d and x = d"))
 
@@ -100,7 +106,7 @@ def make_spec(crank: float = 0.75, link: float = 1.1, half_distance: float = 0.5
                    "k": gain, "gamma": offset}
         paper = nominal == NOMINAL[name]
         real = REAL[name] if paper else {p: v + REAL[name][p] - NOMINAL[name][p] for p, v in nominal.items()}
-        legs.append(LegData(name, nominal, real))
+        legs.append(LegData(name, nominal, real, modes=_MODES[name]))
     return MechanismSpec(
         name="planar-5r",
         description=(
