@@ -458,12 +458,37 @@ class KinematicModel:
         legs than pose coordinates (redundant actuation) the stacked constraints are solved in
         the least-squares sense (Gauss-Newton): for consistent readings that is the exact pose;
         for inconsistent ones (commands of a mechanism whose geometry differs from the model)
-        it is the compromise pose minimising the constraint residuals.
+        it is the compromise pose minimising the constraint residuals. :meth:`forward_status`
+        gives the rows' status instead of raising.
 
         Raises
         ------
         ConvergenceError
             Naming the rows where no assembly was found or Newton did not converge.
+        """
+        poses, ok = self.forward_status(q, params, seed=seed, closed_form=closed_form)
+        bad = np.flatnonzero(~ok)
+        if bad.size:
+            if closed_form and self.spec.forward is not None:
+                message = f"{self.name}: no assembly in the stated mode for joint readings row(s) {_describe_indices(bad)}"
+            else:
+                what = "Newton" if self.n_legs == self.n_pose else "Gauss-Newton"
+                message = (f"{self.name}: forward kinematics ({what} on the stacked leg constraints) did not "
+                           f"converge for joint readings row(s) {_describe_indices(bad)}; try another seed")
+            raise ConvergenceError(message, indices=bad)
+        return poses
+
+    def forward_status(self, q, params: ParameterSet, *, seed=None, closed_form: bool = True
+                       ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`forward` row by row: the poses and which rows have one, instead of failing the batch.
+
+        Returns
+        -------
+        poses : ndarray, shape (N, m)
+            NaN in the rows without a pose.
+        ok : ndarray of bool, shape (N,)
+            Whether the row has an assembly in the stated mode (the closed form) or Newton
+            converged there.
         """
         q = np.asarray(q, dtype=float)
         if q.ndim == 1:
@@ -474,14 +499,8 @@ class KinematicModel:
         if closed_form and self.spec.forward is not None:
             with np.errstate(all="ignore"):
                 poses = np.asarray(self.spec.forward(q, phis), dtype=float)
-            bad = np.flatnonzero(~np.isfinite(poses).all(axis=1))
-            if bad.size:
-                raise ConvergenceError(
-                    f"{self.name}: no assembly in the stated mode for joint readings row(s) "
-                    f"{_describe_indices(bad)}",
-                    indices=bad,
-                )
-            return poses
+            ok = np.isfinite(poses).all(axis=1)
+            return np.where(ok[:, None], poses, np.nan), ok
         if seed is None:
             if self.spec.home is None:
                 raise DataError(f"{self.name}: forward kinematics needs a seed pose (the plugin gives no home)")
@@ -490,8 +509,9 @@ class KinematicModel:
         if q.shape[0] == 1:  # one pose: Newton in Python floats (no array overhead), same iteration
             one = self._newton_r_one(r[0], q[0], phis)
             if one is not None:
-                return one[None, :]
-        return self._newton_r(r, q, phis)
+                return one[None, :], np.ones(1, bool)
+        r, ok = self._newton_r(r, q, phis)
+        return np.where(ok[:, None], r, np.nan), ok
 
     def _newton_r_one(self, r0: np.ndarray, q: np.ndarray, phis) -> np.ndarray | None:
         """:meth:`_newton_r` for one pose, the constraints evaluated on Python floats.
@@ -569,7 +589,7 @@ class KinematicModel:
             F[:, k], Fq[:, k], Fr[:, k, :] = d.f, d.f_q, d.f_r
         return F, Fq, Fr
 
-    def _newton_r(self, r, q, phis) -> np.ndarray:
+    def _newton_r(self, r, q, phis) -> tuple[np.ndarray, np.ndarray]:
         square = self.n_legs == self.n_pose
         active = np.ones(r.shape[0], bool)
         converged = np.zeros(r.shape[0], bool)
@@ -596,15 +616,7 @@ class KinematicModel:
             ok &= np.abs(F).max(axis=1) < 1e-9
         else:  # a compromise pose leaves residuals: require a converged Gauss-Newton instead
             ok &= converged
-        bad = np.flatnonzero(~ok)
-        if bad.size:
-            what = "Newton" if square else "Gauss-Newton"
-            raise ConvergenceError(
-                f"{self.name}: forward kinematics ({what} on the stacked leg constraints) did not "
-                f"converge for joint readings row(s) {_describe_indices(bad)}; try another seed",
-                indices=bad,
-            )
-        return r
+        return r, ok
 
     # -- Jacobians -------------------------------------------------------------------------------
     def identification_jacobian(self, leg: int | str, poses, phi, q=None) -> np.ndarray:

@@ -25,7 +25,7 @@ from ._simulation import VirtualMechanism, disturbed_parameters
 from ._strategies import Strategy, get_strategy
 from ._threads import small_problems
 from ._types import NoiseModel
-from .exceptions import DataError
+from .exceptions import DataError, PmcalError
 
 __all__ = ["MonteCarloResult", "StrategyStatistics", "monte_carlo"]
 
@@ -71,14 +71,24 @@ class StrategyStatistics:
     shared_names: tuple[str, ...] = ()
 
     @property
+    def used(self) -> np.ndarray:
+        """Boolean ``(trials,)``: the trials the statistics are taken over, those that converged.
+
+        A trial whose identification diverged has no estimate to speak of; it is counted
+        (``converged``) and left out (all trials when none converged).
+        """
+        ok = np.asarray(self.converged, bool)
+        return ok if ok.any() else np.ones_like(ok)
+
+    @property
     def error_std(self) -> np.ndarray:
-        """Standard deviation of the errors over trials, (n_legs, n_params)."""
-        return self.errors.std(axis=0, ddof=1)
+        """Standard deviation of the errors over the converged trials, (n_legs, n_params)."""
+        return self.errors[self.used].std(axis=0, ddof=1)
 
     @property
     def error_mean(self) -> np.ndarray:
-        """Mean of the errors over trials (the bias), (n_legs, n_params)."""
-        return self.errors.mean(axis=0)
+        """Mean of the errors over the converged trials (the bias), (n_legs, n_params)."""
+        return self.errors[self.used].mean(axis=0)
 
     @property
     def bias_z(self) -> np.ndarray:
@@ -87,14 +97,22 @@ class StrategyStatistics:
         About standard normal for an unbiased estimator; a large ``|z|`` is a systematic error
         (measurements inconsistent with the model, or a biased estimator at this noise level).
         """
-        t = self.errors.shape[0]
+        t = int(self.used.sum())
         with np.errstate(all="ignore"):
             return self.error_mean / (self.error_std / np.sqrt(t))
 
     @property
     def predicted_std(self) -> np.ndarray:
-        """Median reported standard error over trials, (n_legs, n_params)."""
-        return np.median(self.reported_std, axis=0)
+        """Median reported standard error over the converged trials, (n_legs, n_params)."""
+        return np.median(self.reported_std[self.used], axis=0)
+
+    def rms_summary(self, values: np.ndarray) -> np.ndarray:
+        """``values`` (one per trial, e.g. ``rms_after``) of the converged trials where finite."""
+        v = np.asarray(values, float)
+        if v.shape != self.used.shape:
+            return v
+        v = v[self.used]
+        return v[np.isfinite(v)]
 
 
 @dataclass
@@ -143,7 +161,7 @@ class MonteCarloResult:
             for k, leg in enumerate(self.legs):
                 params = []
                 for j, p in enumerate(self.parameter_names):
-                    e = st.errors[:, k, j]
+                    e = st.errors[st.used, k, j]
                     if p in self.fixed or f"{leg}.{p}" in self.held:  # held at its nominal value: no spread
                         entry = {"name": p, "fixed": True, "error_mean": float(st.error_mean[k, j])}
                         if f"{leg}.{p}" in self.held:
@@ -164,14 +182,14 @@ class MonteCarloResult:
                 legs.append({"leg": leg, "parameters": params})
             entry = {"legs": legs, "converged": int(st.converged.sum()), "measured_poses": st.measured_poses,
                      "shared": _shared_statistics(st)}
-            if st.rms_after.size:
-                entry["rms_after"] = {"median": float(np.median(st.rms_after)),
-                                      "p95": float(np.percentile(st.rms_after, 95)),
-                                      "mean": float(st.rms_after.mean()), "unit": "m"}
-            if st.rms_orientation_after.size:
-                r = st.rms_orientation_after
+            r = st.rms_summary(st.rms_after)
+            if r.size:
+                entry["rms_after"] = {"median": float(np.median(r)), "p95": float(np.percentile(r, 95)),
+                                      "mean": float(r.mean()), "unit": "m", "trials": int(r.size)}
+            r = st.rms_summary(st.rms_orientation_after)
+            if r.size:
                 entry["rms_orientation_after"] = {"median": float(np.median(r)), "p95": float(np.percentile(r, 95)),
-                                                  "mean": float(r.mean()), "unit": "rad"}
+                                                  "mean": float(r.mean()), "unit": "rad", "trials": int(r.size)}
             out["strategies"][name] = entry
         return out
 
@@ -205,15 +223,20 @@ def _trial_measurements(model: KinematicModel, proto: CalibrationProtocol, plan:
     seed, noise = cfg["seed"], cfg["noise"]
     stream = proto.strategy.stream
     P, Q, tags = [], [], []
+    counts = cfg.setdefault("counts", {})
     for task in plan.tasks:
         poses = plan.designs[task.name][0]
-        tags.append(np.full(poses.shape[0], task.tag))
         seeds = [_stream(seed, 6, t, stream, *task.trial_key) for t in trials]
-        if cfg["real_sigma"]:
-            draws = [VirtualMechanism(model, tr, noise).measure_arrays(poses, [sd]) for tr, sd in zip(truths, seeds)]
+        if cfg["real_sigma"]:  # every trial's truth reaches every designed pose (_trial_truth)
+            tags.append(np.full(poses.shape[0], task.tag))
+            draws = [VirtualMechanism(model, tr, noise).measure_arrays(poses, [sd], counts=counts)
+                     for tr, sd in zip(truths, seeds)]
             r, q = np.concatenate([d[0] for d in draws]), np.concatenate([d[1] for d in draws])
-        else:  # the noise-free readings and reached poses of the study, memoised (_truths)
-            r, q = VirtualMechanism(model, truths[0], noise).measure_arrays(poses, seeds, cfg["truth"][proto.strategy.name, task.name])
+        else:  # the noise-free readings and reached poses of the study, memoised (_truths); unreached poses skipped
+            qt, true, ok = cfg["truth"][proto.strategy.name, task.name]
+            tags.append(np.full(int(ok.sum()), task.tag))
+            r, q = VirtualMechanism(model, truths[0], noise).measure_arrays(poses[ok], seeds, (qt[ok], true[ok]),
+                                                                            counts=counts)
         P.append(r)
         Q.append(q)
     poses, joints = np.concatenate(P, axis=1), np.concatenate(Q, axis=1)
@@ -249,10 +272,41 @@ def _setup_measurements(proto: CalibrationProtocol, plan: Plan, trials: list[int
 
 def _truths(model: KinematicModel, protocols: dict[str, CalibrationProtocol], plans: dict[str, Plan],
             cfg: dict) -> dict[tuple[str, str], tuple[np.ndarray, np.ndarray]]:
-    """With fixed real parameters: every design task's noise-free readings and reached poses, computed once."""
+    """With fixed real parameters: every design task's noise-free readings, reached poses and status, computed once.
+
+    Designed poses the real mechanism does not reach in the assembly mode are skipped in every
+    trial (their count is the study's ``skipped_poses``).
+    """
     sim = VirtualMechanism(model, cfg["real"], cfg["noise"])
-    return {(proto.strategy.name, task.name): sim.true_poses(plans[name].designs[task.name][0])
+    return {(proto.strategy.name, task.name): sim.truth(plans[name].designs[task.name][0])
             for name, proto in protocols.items() for task in plans[name].tasks}
+
+
+#: Draws of a trial's real parameters before a study gives up (each must reach every designed pose).
+_TRUTH_DRAWS = 100
+
+
+def _trial_truth(model: KinematicModel, plans: dict[str, Plan], cfg: dict, t: int) -> ParameterSet:
+    """Trial ``t``'s real parameters (``--real-sigma``), redrawn until they reach every designed pose.
+
+    The first draw is the stream ``(seed, 5, t)`` (the numbers of a study where nothing is
+    redrawn do not change); a real mechanism that has no pose in the assembly mode for the
+    commands of some designed pose is redrawn from ``(seed, 5, t, attempt)`` and counted.
+    """
+    for attempt in range(_TRUTH_DRAWS):
+        key = (5, t) if attempt == 0 else (5, t, attempt)
+        truth = disturbed_parameters(model, cfg["real_sigma"], _stream(cfg["seed"], *key))
+        sim = VirtualMechanism(model, truth, cfg["noise"])
+        try:
+            if all(sim.truth(plan.designs[task.name][0])[2].all() for plan in plans.values() for task in plan.tasks):
+                if attempt:
+                    counts = cfg.setdefault("counts", {})
+                    counts["redrawn_real"] = counts.get("redrawn_real", 0) + attempt
+                return truth
+        except PmcalError:  # a command beyond a joint limit, an unreachable design: another draw
+            continue
+    raise DataError(f"trial {t}: {_TRUTH_DRAWS} draws of real parameters (--real-sigma {cfg['real_sigma']:g}) could not "
+                    "reach every designed pose in the assembly mode; the disturbance is too large for this design")
 
 
 @small_problems
@@ -266,8 +320,8 @@ def _chunk(model: KinematicModel, protocols: dict[str, CalibrationProtocol], pla
     """
     trials = list(chunk)
     L, n = model.n_legs, model.n_params
-    truths = [disturbed_parameters(model, cfg["real_sigma"], _stream(cfg["seed"], 5, t)) if cfg["real_sigma"]
-              else cfg["real"] for t in trials]
+    cfg = {**cfg, "counts": {}}  # this chunk's redraws
+    truths = [_trial_truth(model, plans, cfg, t) if cfg["real_sigma"] else cfg["real"] for t in trials]
     T = len(trials)
     out: dict[str, tuple] = {}
     for name, proto in protocols.items():
@@ -288,6 +342,7 @@ def _chunk(model: KinematicModel, protocols: dict[str, CalibrationProtocol], pla
             rms, rot = batch_positioning_rms(model, grid, est, truths)
         real = np.stack([tr.array for tr in truths]) if cfg["real_sigma"] else truths[0].array
         out[name] = (est - real, std, crb[0], ok, rms, rot, np.empty((T, 0)), np.empty((T, 0)), np.empty(0))
+    out["counts"] = dict(cfg["counts"])
     return out
 
 
@@ -323,6 +378,20 @@ def _setup_chunk(model: KinematicModel, proto: CalibrationProtocol, plan: Plan, 
     real_shared = sims[0].shared_real if sims[0].shared_real is not None else np.empty(0)
     real = np.stack([tr.array for tr in truths])
     return (est - real, std, crb[0], ok, rms, rot, sh_est - real_shared, sh_std, sh_crb[0])
+
+
+def _redraws(model: KinematicModel, study: dict, parts: list[dict]) -> dict[str, int]:
+    """What the study skipped or redrew so that one bad pose does not abort it (``settings`` keys).
+
+    ``skipped_poses``: designed poses the (fixed) real mechanism does not reach in the assembly
+    mode, left out of every trial; ``redrawn_measurements``: trial rows whose noise put the
+    measured pose out of the nominal legs' reach, redrawn; ``redrawn_real``: draws of trials'
+    real parameters (``--real-sigma``) that could not reach every designed pose, redrawn.
+    """
+    truth = study["cfg"].get("truth") or {}
+    return {"skipped_poses": int(sum(int((~ok).sum()) for _, _, ok in truth.values())),
+            "redrawn_measurements": int(sum(p.get("counts", {}).get("redrawn", 0) for p in parts)),
+            "redrawn_real": int(sum(p.get("counts", {}).get("redrawn_real", 0) for p in parts))}
 
 
 def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
@@ -427,7 +496,7 @@ def _run_trials(model: KinematicModel, study: dict, trials: int, *, executor=Non
                                     np.concatenate([p[s][6] for p in parts]), np.concatenate([p[s][7] for p in parts]),
                                     parts[0][s][8], protocols[s].shared.names)
     proto = next(reversed(protocols.values()))
-    settings = {**study["settings"], "chunk_size": size}
+    settings = {**study["settings"], "chunk_size": size, **_redraws(model, study, parts)}
     held = tuple(h for p in protocols.values() if p.gauge is not None for h in p.gauge.held if "." in h
                  and h.split(".", 1)[0] in model.legs)
     settings["setup"] = proto.setup.describe()

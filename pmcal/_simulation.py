@@ -19,6 +19,17 @@ from .exceptions import DataError
 __all__ = ["VirtualMechanism", "disturbed_parameters", "as_seed_sequence", "zero_noise_recovery_error"]
 
 
+#: Redraws of a measurement's noise before the simulator gives up on a pose at the edge of the reach.
+_REDRAWS = 100
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    """Angle differences wrapped to [-pi, pi) (those already within pi left bit for bit as they are)."""
+    a = np.asarray(a, float)
+    with np.errstate(invalid="ignore"):
+        return np.where(np.abs(a) > np.pi, (a + np.pi) % (2.0 * np.pi) - np.pi, a)
+
+
 def as_seed_sequence(seed) -> np.random.SeedSequence:
     """A SeedSequence from an int, a sequence of ints, or a SeedSequence."""
     if isinstance(seed, np.random.SeedSequence):
@@ -92,6 +103,10 @@ class VirtualMechanism:
         self.command = command if command is not None else model.nominal
         self.setup = setup or MeasurementSetup()
         self.shared_real: np.ndarray | None = None
+        #: Designed poses skipped so far: the real mechanism has no pose in the assembly mode for their commands.
+        self.skipped = 0
+        #: Measured rows whose noise was redrawn so far: the noisy pose was out of the commanding model's reach.
+        self.redrawn = 0
         if not self.setup.is_default:
             from ._coupled import model_for_setup, structural_gauge
 
@@ -119,18 +134,79 @@ class VirtualMechanism:
         ------
         JointLimitError
             When a command lies outside a leg's joint limits: the virtual mechanism refuses it.
+        ConvergenceError
+            When the real mechanism has no pose in the stated assembly mode for some commands
+            (:meth:`truth` gives the rows' status instead).
+        """
+        q, true, ok = self.truth(poses)
+        if not ok.all():
+            from .exceptions import ConvergenceError
+
+            bad = np.flatnonzero(~ok)
+            raise ConvergenceError(
+                f"{self.model.name}: the real mechanism has no pose in the stated assembly mode within the nominal "
+                f"legs' reach for the commands of designed pose(s) {', '.join(map(str, bad[:5].tolist()))}"
+                f"{' ...' if bad.size > 5 else ''}",
+                indices=bad)
+        return q, true
+
+    def truth(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`true_poses` row by row: readings, reached poses and which designed poses the real mechanism reaches.
+
+        A row fails when the real forward kinematics finds no pose for the commands, finds one
+        in another assembly mode than the designed pose's (the sign of ``det df/dr``: the
+        simulator never switches assembly mode silently), or finds one the commanding (nominal)
+        model's legs cannot reach (the real legs reach farther), where no identification can start. Angle coordinates of the reached
+        pose, and (redundant actuation) the legs' angle readings, are wrapped to within pi of
+        the designed pose and of the commands: never off by whole turns.
+
+        Returns
+        -------
+        q : ndarray, shape (N, n_legs)
+        true : ndarray, shape (N, m)
+            NaN in the rows that fail.
+        ok : ndarray of bool, shape (N,)
+
+        Raises
+        ------
+        JointLimitError
+            When a command lies outside a leg's joint limits.
         """
         from ._usability import check_commands
 
-        q = self.model.inverse(poses, self.command)
-        check_commands(self.model, q, poses, "the virtual mechanism")
-        true = self.model.forward(q, self.real, seed=poses)
-        if self.model.n_legs > self.model.n_pose:  # redundant: the readings are the taut legs' real IK
-            q = self.model.inverse(true, self.real)
-        return q, true
+        poses = np.asarray(poses, float)
+        model = self.model
+        q = model.inverse(poses, self.command)
+        check_commands(model, q, poses, "the virtual mechanism")
+        true, ok = model.forward_status(q, self.real, seed=poses)
+        angles = np.array([c.unit == "rad" for c in model.spec.pose])
+        if angles.any():  # the designed pose's turn, not another one
+            true[:, angles] = poses[:, angles] + _wrap(true[:, angles] - poses[:, angles])
+        if ok.any() and model.n_legs == model.n_pose:
+            rows = np.flatnonzero(ok)
+            designed = model.singularity(poses[rows], self.command, q[rows])["type2_sign"]
+            reached = model.singularity(true[rows], self.real, q[rows])["type2_sign"]
+            ok[rows[designed != reached]] = False
+        if ok.any():  # a pose the commanding model cannot reach: no identification can start from it
+            rows = np.flatnonzero(ok)
+            ok[rows[~model.reachable(true[rows], self.command)]] = False
+        if model.n_legs > model.n_pose and ok.any():  # redundant: the readings are the taut legs' real IK
+            rows = np.flatnonzero(ok)
+            qr = model.inverse(true[rows], self.real)
+            if model.spec.leg.joint.unit == "rad":
+                qr = q[rows] + _wrap(qr - q[rows])
+            q = q.copy()
+            q[rows] = qr
+        true[~ok] = np.nan
+        return q, true, ok
 
     def measure(self, poses: np.ndarray, leg: np.ndarray, seed) -> Measurements:
-        """Simulated measurements at the designed poses, noise drawn from ``seed``."""
+        """Simulated measurements at the designed poses, noise drawn from ``seed``.
+
+        Designed poses the real mechanism cannot reach in the assembly mode are skipped (counted in
+        :attr:`skipped`); a measured pose out of the commanding model's reach has its noise
+        redrawn (counted in :attr:`redrawn`).
+        """
         return self.measure_many(poses, leg, [seed])[0]
 
     def measure_many(self, poses: np.ndarray, leg: np.ndarray, seeds) -> list[Measurements]:
@@ -139,30 +215,61 @@ class VirtualMechanism:
         Each is the same as ``measure(poses, leg, seed)``.
         """
         leg = np.asarray(leg, int)
+        poses = np.asarray(poses, float)
+        q, true, ok = self.truth(poses)
+        self.skipped += int((~ok).sum())
         if not self.setup.is_default:
-            q, true = self.true_poses(np.asarray(poses, float))
-            return self._sensor_measurements(q, true, leg, seeds)
-        noisy_r, noisy_q = self.measure_arrays(poses, seeds)
-        return [Measurements(r, q, leg, "simulation") for r, q in zip(noisy_r, noisy_q)]
+            return self._sensor_measurements(q[ok], true[ok], leg[ok], seeds)
+        noisy_r, noisy_q = self.measure_arrays(poses[ok], seeds, (q[ok], true[ok]))
+        return [Measurements(r, qq, leg[ok], "simulation") for r, qq in zip(noisy_r, noisy_q)]
 
-    def measure_arrays(self, poses: np.ndarray, seeds, truth: tuple[np.ndarray, np.ndarray] | None = None
-                       ) -> tuple[np.ndarray, np.ndarray]:
+    def measure_arrays(self, poses: np.ndarray, seeds, truth: tuple[np.ndarray, np.ndarray] | None = None,
+                       counts: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The measured poses ``(S, N, m)`` and joint readings ``(S, N, n_legs)`` of :meth:`measure_many`, stacked.
 
         One row per seed, the true poses computed once (or given: ``truth``, what
         :meth:`true_poses` returns for these poses); the numbers of ``measure_many`` without a
-        :class:`Measurements` per seed (the Monte Carlo's batched path).
+        :class:`Measurements` per seed (the Monte Carlo's batched path). A measured pose that
+        some leg of the commanding model cannot reach (the noise pushed it past the reach, where
+        no identification can start) has its pose and reading noise redrawn from the same seed's
+        stream, after every first draw (the other rows' numbers do not change); ``counts``
+        (and :attr:`redrawn`) count the redraws.
         """
         poses = np.asarray(poses, float)
         q, true = self.true_poses(poses) if truth is None else truth
         sp = np.broadcast_to(np.asarray(self.noise.pose, float), (self.model.n_pose,))
+        sq = float(self.noise.joint)
         seeds = list(seeds)
         noisy_r = np.empty((len(seeds), *true.shape))
         noisy_q = np.empty((len(seeds), *q.shape))
+        rngs = []
         for i, seed in enumerate(seeds):
             rng = np.random.default_rng(as_seed_sequence(seed))
             noisy_r[i] = true + rng.normal(size=true.shape) * sp
-            noisy_q[i] = q + rng.normal(size=q.shape) * float(self.noise.joint)
+            noisy_q[i] = q + rng.normal(size=q.shape) * sq
+            rngs.append(rng)
+        if true.size and np.any(sp):
+            flat = noisy_r.reshape(-1, self.model.n_pose)
+            bad = np.flatnonzero(~self.model.reachable(flat, self.command))
+            for attempt in range(_REDRAWS):
+                if not bad.size:
+                    break
+                for b in bad:
+                    i, j = divmod(int(b), true.shape[0])
+                    noisy_r[i, j] = true[j] + rngs[i].normal(size=true.shape[1]) * sp
+                    noisy_q[i, j] = q[j] + rngs[i].normal(size=q.shape[1]) * sq
+                self.redrawn += int(bad.size)
+                if counts is not None:
+                    counts["redrawn"] = counts.get("redrawn", 0) + int(bad.size)
+                again = ~self.model.reachable(noisy_r.reshape(-1, self.model.n_pose)[bad], self.command)
+                bad = bad[again]
+            if bad.size:
+                from .exceptions import UnreachablePoseError
+
+                raise UnreachablePoseError(
+                    f"{self.model.name}: the noise (pose sigma {sp.tolist()}) puts designed pose {int(bad[0]) % true.shape[0]} "
+                    f"out of the nominal legs' reach in {_REDRAWS} draws running: the pose is at the edge of the reach "
+                    "(design with a larger --margin, or state a smaller noise)")
         return noisy_r, noisy_q
 
     def _sensor_measurements(self, q: np.ndarray, true: np.ndarray, leg: np.ndarray, seeds) -> list[Measurements]:

@@ -6,6 +6,8 @@ functions return. All quantities are SI (m, rad).
 
 from __future__ import annotations
 
+import dataclasses
+
 import math
 
 import numpy as np
@@ -97,7 +99,11 @@ def run_simulation(model: KinematicModel, strategies: list[str | Strategy], *, p
     Returns
     -------
     dict
-        ``{strategy name: CalibrationResult}``.
+        ``{strategy name: CalibrationResult}``; each result's ``options`` count the designed
+        poses the real mechanism could not reach in the assembly mode within the nominal legs'
+        reach (``skipped_poses``: left out) and the measurements whose noise was redrawn
+        (``redrawn_measurements``), counted in this process (tasks run by other processes are
+        not counted).
     """
     noise = noise or model.spec.noise
     source = VirtualMechanism(model, real, noise, setup=setup)
@@ -108,5 +114,9 @@ def run_simulation(model: KinematicModel, strategies: list[str | Strategy], *, p
                                     pooled=pooled and strategy.pooled_variant is not None, weighted=weighted,
                                     method=method, margin=margin, noise=stated_noise(model, noise), seed=seed,
                                     executor=executor, setup=setup)
-        out[strategy.name] = proto.run(source)
+        before = (source.skipped, source.redrawn)
+        res = proto.run(source)
+        # what the simulator skipped or redrew so that one bad pose does not abort the run (serial tasks)
+        out[strategy.name] = dataclasses.replace(res, options={**res.options, "skipped_poses": source.skipped - before[0],
+                                                               "redrawn_measurements": source.redrawn - before[1]})
     return out

@@ -76,13 +76,13 @@ def test_compare_flags_a_systematic_error(capsys, monkeypatch):
     # a simulator whose joint readings carry a constant offset: every trial is biased alike
     import pmcal._simulation as simulation
 
-    true_poses = simulation.VirtualMechanism.true_poses
+    truth = simulation.VirtualMechanism.truth
 
     def biased(self, poses):
-        q, reached = true_poses(self, poses)
-        return q + 1e-2, reached
+        q, reached, ok = truth(self, poses)
+        return q + 1e-2, reached, ok
 
-    monkeypatch.setattr(simulation.VirtualMechanism, "true_poses", biased)
+    monkeypatch.setattr(simulation.VirtualMechanism, "truth", biased)
     assert main(["compare", "planar-5r", "--trials", "20", "--no-evaluate", "--quiet"]) == 0
     out = capsys.readouterr().out
     assert "WARNING: systematic errors (|bias z| > 5)" in out and "gamma" in out

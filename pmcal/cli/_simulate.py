@@ -341,9 +341,20 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         _dump(doc)
         return 0
     print(format_summary(model, results, quiet=args.quiet))
+    _notice_skipped(results)
     for f in written:
         print(f"wrote {f}")
     return 0
+
+
+def _notice_skipped(results: dict[str, CalibrationResult]) -> None:
+    """One line per strategy that skipped designed poses or redrew measurements (stderr)."""
+    for name, res in results.items():
+        skipped, redrawn = res.options.get("skipped_poses", 0), res.options.get("redrawn_measurements", 0)
+        if skipped or redrawn:
+            print(f"pmcal simulate: notice: {name}: {skipped} designed pose(s) skipped (the real mechanism does not "
+                  f"reach them in the assembly mode within the nominal legs' reach), {redrawn} measurement(s) redrawn "
+                  "(the noise put the pose out of the nominal legs' reach)", file=sys.stderr)
 
 
 def format_compare(mc) -> str:
@@ -384,15 +395,24 @@ def format_compare(mc) -> str:
         if biased:
             lines.append(f"  WARNING: systematic errors (|bias z| > 5): {', '.join(biased)}; the mean error is many "
                          "standard errors from 0: measurements inconsistent with the model, or a biased estimator")
-    lines.append("(error std: spread of estimated - real over the trials; predicted: median reported standard "
+    done = d["settings"]
+    skipped = [f"{done[k]} {what}" for k, what in (
+        ("skipped_poses", "designed pose(s) out of the real mechanism's reach (or assembly mode) skipped in every trial"),
+        ("redrawn_measurements", "measurement(s) whose noise put the pose out of the nominal legs' reach redrawn"),
+        ("redrawn_real", "draw(s) of real parameters that could not reach every designed pose redrawn"))
+        if done.get(k)]
+    if skipped:
+        lines.append("  notice: " + "; ".join(skipped))
+    lines.append("(error std: spread of estimated - real over the converged trials; predicted: median reported standard "
                  "error; CRB: Cramer-Rao bound; bias z: mean error / (error std / sqrt(trials)), about N(0, 1) "
                  "without bias; SI units of each parameter)")
     if len(strategies) == 2:
         a, b = strategies
         sa, sb = mc.statistics[a], mc.statistics[b]
         verdict = []
-        if sa.rms_after.size and sb.rms_after.size:
-            ma, mb = float(np.median(sa.rms_after)), float(np.median(sb.rms_after))
+        ra, rb = sa.rms_summary(sa.rms_after), sb.rms_summary(sb.rms_after)
+        if ra.size and rb.size:
+            ma, mb = float(np.median(ra)), float(np.median(rb))
             if ma == mb:
                 verdict.append(f"Both strategies had the same median workspace RMS ({ma:.3e} m)")
             else:
