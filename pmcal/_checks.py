@@ -127,7 +127,7 @@ def calibration_checks(result: CalibrationResult, *, hints: list[str] = ()) -> l
         if rep.identifiable and rep.condition > CONDITION_WARNING:
             out.append({"kind": "conditioning", "legs": legs, "message": (
                 f"{who}: the column-scaled identification matrix has condition number {rep.condition:.3g} "
-                f"(above {CONDITION_WARNING:g}): the weakest combination {rep.weakest} is hardly determined by these "
+                f"(above {CONDITION_WARNING:.0e}): the weakest combination {rep.weakest} is hardly determined by these "
                 "poses; add poses that move it, or fix (hold) one of its parameters")})
     out.extend({"kind": "readings", "legs": [], "message": h} for h in hints)
     return out

@@ -50,7 +50,8 @@ def _as_poses(poses, m: int, names=None) -> np.ndarray:
     return arr
 
 
-#: Largest |f(r, q, phi)| (the constraint's own SI units) a closed-form IK reading may leave.
+#: Largest joint-reading error ``|f / f_q|`` (relative to ``1 + |q|``) a closed-form IK reading may imply: the
+#: constraint residual a reading leaves, in the reading's own units (a wrong branch is off by order one).
 IK_CHECK_TOLERANCE = 1e-7
 
 
@@ -374,15 +375,27 @@ class KinematicModel:
             Naming the branch, the leg (when known), how far off and the first pose.
         """
         f = self._constraint(poses, q, phi)
-        bad = ok & ~(np.abs(f) <= IK_CHECK_TOLERANCE)
+        phi = np.asarray(phi, float)
+        pm = np.abs(phi).max(axis=-1)
+        if phi.ndim == poses.ndim - 1:  # one vector per leading index (as in _args)
+            pm = pm[..., None]
+        size = np.abs(poses).max(axis=-1) + pm + np.abs(q)
+        with np.errstate(invalid="ignore"):  # a quick pass: the residual against the size of the terms
+            doubt = ok & ~(np.abs(f) <= 1e-9 * (1.0 + size) ** 2)
+        if not doubt.any():
+            return
+        d = self._derivatives(poses, q, phi)  # the doubtful rows: the reading error the residual implies
+        f = d.f
+        with np.errstate(all="ignore"):
+            bad = doubt & ~(np.abs(f) <= IK_CHECK_TOLERANCE * (1.0 + np.abs(q)) * np.abs(d.f_q))
         if not bad.any():
             return
         idx = np.unravel_index(int(np.argmax(bad)), bad.shape)
         who = f"leg {self.legs[int(np.ravel(leg)[0])]!r}" if leg is not None and np.size(leg) else "a leg"
         raise PluginError(
             f"{self.name}: the closed-form inverse kinematics {branch!r} of {who} does not satisfy the leg's constraint "
-            f"at {int(bad.sum())} pose(s) (|f| up to {float(np.nanmax(np.abs(np.where(bad, f, 0.0)))):.3g}, tolerance "
-            f"{IK_CHECK_TOLERANCE:g}; first pose {dict(zip(self.pose_names, poses[idx].tolist()))}, SI units): the "
+            f"at {int(bad.sum())} pose(s) (the reading error |f / f_q| it implies is up to "
+            f"{float(np.nanmax(np.abs(np.where(bad, f / d.f_q, 0.0)))):.3g}, tolerance {IK_CHECK_TOLERANCE:g} (1 + |q|); first pose {dict(zip(self.pose_names, poses[idx].tolist()))}, SI units): the "
             "branch's formula is wrong for these parameters (for instance a sign of a parameter that is zero, such as "
             "a base joint on the axis the branch is named by); give each leg its branch (LegData.modes)"
         )
