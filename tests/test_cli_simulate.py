@@ -140,10 +140,10 @@ def test_pmcal_import_does_not_import_matplotlib():
     import subprocess
     import sys
 
-    code = "import sys, pmcal, pmcal.plots, pmcal.cli; print('matplotlib' in sys.modules)"
+    code = ("import sys, pmcal, pmcal.plots, pmcal.cli; print('matplotlib' in sys.modules, "
+            "callable(pmcal.plots.plot_error_map), 'matplotlib' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    assert out.strip() == "False"
-    assert np.isfinite(1.0)
+    assert out.split() == ["False", "True", "False"]  # the plotting functions are there, matplotlib is not loaded
 
 
 def test_demo_without_matplotlib(capsys, tmp_path, monkeypatch):

@@ -181,10 +181,21 @@ def test_reported_covariance_predicts_the_spread(mc_ols):
 
 
 def test_weighted_estimator_reaches_the_crb(mc_weighted, mc_ols):
+    se = 1.0 / np.sqrt(2 * (600 - 1))  # relative standard error of a standard deviation from 600 trials
     for name, st in mc_weighted.statistics.items():
         assert np.all(np.abs(st.error_std / st.crb_std - 1) < 0.10), (name, st.error_std / st.crb_std)
-        # ordinary least squares cannot beat the bound (its predicted std is at least the CRB)
-        assert np.all(mc_ols.statistics[name].predicted_std >= mc_ols.statistics[name].crb_std * (1 - 1e-9))
+        # Gauss-Markov (Aitken): ordinary least squares' spread, measured, is not below the bound beyond sampling
+        # error, and its loss over the bound shows in the data where the sandwich predicts one
+        ols = mc_ols.statistics[name]
+        measured = ols.error_std / ols.crb_std
+        assert np.all(measured > 1 - 4 * se), (name, measured)
+    # where the sandwich predicts a loss of 8 % or more (the traditional method's stacked legs), the measured
+    # spread shows at least half of it on average (the mean over ~10 parameters has a standard error near 1 %)
+    ols = mc_ols.statistics["traditional"]
+    predicted, measured = ols.predicted_std / ols.crb_std, ols.error_std / ols.crb_std
+    lossy = predicted > 1.08
+    assert lossy.sum() >= 5
+    assert measured[lossy].mean() - 1 > 0.5 * (predicted[lossy].mean() - 1)
 
 
 def test_fresh_real_parameters(model5r):
