@@ -90,6 +90,15 @@ class Measurements:
                 raise DataError(f"{self.source}: {ids.shape[0]} pose ids for {p.shape[0]} measured poses")
             object.__setattr__(self, "pose_id", ids)
 
+    def file_of(self, row: int) -> str:
+        """The file (or source) a row was read from.
+
+        Returns
+        -------
+        str
+        """
+        return str(self.files[row]) if self.files is not None else self.source
+
     def where(self, row: int) -> str:
         """``"file, line N"`` (or ``"source, row N"``) of a row, for messages.
 
@@ -97,7 +106,7 @@ class Measurements:
         -------
         str
         """
-        source = str(self.files[row]) if self.files is not None else self.source
+        source = self.file_of(row)
         return f"{source}, line {int(self.lines[row])}" if self.lines is not None else f"{source}, row {row}"
 
     def __len__(self) -> int:

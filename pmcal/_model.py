@@ -50,8 +50,13 @@ def _as_poses(poses, m: int, names=None) -> np.ndarray:
     return arr
 
 
+#: Largest joint-reading error ``|f / f_q|`` (relative to ``1 + |q|``) a closed-form IK reading may imply: the
+#: constraint residual a reading leaves, in the reading's own units (a wrong branch is off by order one).
+IK_CHECK_TOLERANCE = 1e-7
+
+
 def _inverse_condition(A: np.ndarray) -> np.ndarray:
-    """s_min / s_max of a stack of matrices ``(N, a, b)``; closed form for 2 x 2."""
+    """s_min / s_max of a stack of matrices ``(N, a, b)``; closed form for 2 x 2; 0 where an entry is not finite."""
     if A.shape[1:] == (2, 2):
         a, b, c, d = A[:, 0, 0], A[:, 0, 1], A[:, 1, 0], A[:, 1, 1]
         fro = a * a + b * b + c * c + d * d
@@ -60,9 +65,13 @@ def _inverse_condition(A: np.ndarray) -> np.ndarray:
         smax2 = 0.5 * (fro + disc)
         with np.errstate(all="ignore"):
             return np.where(smax2 > 0, det / smax2, 0.0)
-    s = np.linalg.svd(A, compute_uv=False)
-    with np.errstate(all="ignore"):
-        return np.where(s[:, 0] > 0, s[:, -1] / s[:, 0], 0.0)
+    out = np.zeros(A.shape[0])
+    finite = np.isfinite(A).all(axis=(1, 2))  # a singular pose's inf/NaN entries: index 0 (LAPACK refuses them)
+    if finite.any():
+        s = np.linalg.svd(A[finite], compute_uv=False)
+        with np.errstate(all="ignore"):
+            out[finite] = np.where(s[:, 0] > 0, s[:, -1] / s[:, 0], 0.0)
+    return out
 
 
 def _describe_indices(idx: np.ndarray, limit: int = 5) -> str:
@@ -116,6 +125,8 @@ class KinematicModel:
         self.joint_limits = np.array([getattr(d, "joint_limits", None) or (-np.inf, np.inf) for d in spec.legs],
                                      dtype=float).reshape(self.n_legs, 2)
         self._workspaces: dict = {}
+        #: Per leg, its working modes' IK branches (:attr:`pmcal.LegData.modes`).
+        self._modes = tuple(dict(getattr(d, "modes", None) or {}) for d in spec.legs)
         # column scales of dq/dr for the conditioning index (angles as arc lengths)
         self._cond_scale = np.ones(self.n_pose)
         if spec.characteristic_length:
@@ -297,7 +308,7 @@ class KinematicModel:
         """
         k = self.leg_index(leg)
         poses = _as_poses(poses, self.n_pose)
-        q, ok = self._inverse_leg(poses, phi, branch)
+        q, ok = self._inverse_leg(poses, phi, branch, k)
         if not ok.all():
             bad = np.flatnonzero(~ok)
             raise UnreachablePoseError(
@@ -308,8 +319,39 @@ class KinematicModel:
             )
         return q
 
-    def _inverse_leg(self, poses: np.ndarray, phi, branch: str | None) -> tuple[np.ndarray, np.ndarray]:
-        """Joint readings ``(...,)`` and a reachability mask at poses ``(..., m)`` (any leading shape)."""
+    def leg_branch(self, leg: int | str, mode: str | None = None) -> str:
+        """The IK branch a leg takes in a working mode (default the spec's).
+
+        Mirror-image legs take different branches for one working mode (a 5R's left elbow turns
+        counter-clockwise from ``A -> P`` where the right one turns clockwise): a leg's
+        :attr:`pmcal.LegData.modes` maps the mode to its branch; without an entry the branch is
+        the mode's name.
+
+        Returns
+        -------
+        str
+            A name in the leg template's ``ik_branches``.
+        """
+        mode = mode or self.spec.working_mode
+        return self._modes[self.leg_index(leg)].get(mode, mode)
+
+    def _inverse_leg(self, poses: np.ndarray, phi, branch: str | None,
+                     leg: int | np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Joint readings ``(...,)`` and a reachability mask at poses ``(..., m)`` (any leading shape).
+
+        ``branch`` is a working mode (default the spec's), resolved to the IK branch of leg
+        ``leg`` (an index, or one per pose of a ``(N, m)`` array whose ``phi`` is ``(N, n)``); without
+        ``leg`` the mode's name is the branch.
+        """
+        if leg is not None and np.ndim(leg) == 1 and len({self.leg_branch(int(k), branch) for k in np.atleast_1d(leg)}) > 1:
+            legs = np.asarray(leg, int)
+            q, ok = np.zeros(poses.shape[:-1]), np.zeros(poses.shape[:-1], bool)
+            for name in dict.fromkeys(self.leg_branch(int(k), branch) for k in legs):
+                rows = np.flatnonzero([self.leg_branch(int(k), branch) == name for k in legs])
+                q[rows], ok[rows] = self._inverse_leg(poses[rows], np.asarray(phi)[rows], name)
+            return q, ok
+        if leg is not None and np.size(leg):
+            branch = self.leg_branch(int(np.ravel(leg)[0]), branch)
         branch = branch or self.spec.working_mode
         r, p = self._args(poses, phi)
         shape = poses.shape[:-1]
@@ -318,10 +360,46 @@ class KinematicModel:
                 q = np.broadcast_to(self.compiled.ik[branch](*r, *p), shape).astype(float)
                 ok = np.isfinite(q)
                 q = np.where(ok, q, 0.0)
+                self._check_closed_form(poses, q, phi, ok, branch, leg)
                 return q, ok
             seed_fn = self.compiled.seeds.get(branch)
             q = np.broadcast_to(seed_fn(*r, *p), shape).astype(float) if seed_fn else np.zeros(shape)
             return self._newton_q(poses, q, phi)
+
+    def _check_closed_form(self, poses: np.ndarray, q: np.ndarray, phi, ok: np.ndarray, branch: str, leg) -> None:
+        """Refuse a closed-form IK whose readings do not satisfy the leg's constraint (a wrong branch formula).
+
+        Raises
+        ------
+        PluginError
+            Naming the branch, the leg (when known), how far off and the first pose.
+        """
+        f = self._constraint(poses, q, phi)
+        phi = np.asarray(phi, float)
+        pm = np.abs(phi).max(axis=-1)
+        if phi.ndim == poses.ndim - 1:  # one vector per leading index (as in _args)
+            pm = pm[..., None]
+        size = np.abs(poses).max(axis=-1) + pm + np.abs(q)
+        with np.errstate(invalid="ignore"):  # a quick pass: the residual against the size of the terms
+            doubt = ok & ~(np.abs(f) <= 1e-9 * (1.0 + size) ** 2)
+        if not doubt.any():
+            return
+        d = self._derivatives(poses, q, phi)  # the doubtful rows: the reading error the residual implies
+        f = d.f
+        with np.errstate(all="ignore"):
+            bad = doubt & ~(np.abs(f) <= IK_CHECK_TOLERANCE * (1.0 + np.abs(q)) * np.abs(d.f_q))
+        if not bad.any():
+            return
+        idx = np.unravel_index(int(np.argmax(bad)), bad.shape)
+        who = f"leg {self.legs[int(np.ravel(leg)[0])]!r}" if leg is not None and np.size(leg) else "a leg"
+        raise PluginError(
+            f"{self.name}: the closed-form inverse kinematics {branch!r} of {who} does not satisfy the leg's constraint "
+            f"at {int(bad.sum())} pose(s) (the reading error |f / f_q| it implies is up to "
+            f"{float(np.nanmax(np.abs(np.where(bad, f / d.f_q, 0.0)))):.3g}, tolerance {IK_CHECK_TOLERANCE:g} (1 + |q|); "
+            f"first pose {dict(zip(self.pose_names, poses[idx].tolist()))}, SI units): the "
+            "branch's formula is wrong for these parameters (for instance a sign of a parameter that is zero, such as "
+            "a base joint on the axis the branch is named by); give each leg its branch (LegData.modes)"
+        )
 
     def _newton_q(self, poses, q, phi) -> tuple[np.ndarray, np.ndarray]:
         q = q.copy()
@@ -359,7 +437,11 @@ class KinematicModel:
 
         The legs' parameter vectors broadcast against the poses: the numbers of one call per leg.
         """
-        fn = self.compiled.ik.get(branch or self.spec.working_mode)
+        names = {self.leg_branch(k, branch) for k in range(self.n_legs)}
+        if len(names) != 1:  # legs on different branches: one call per leg
+            return None
+        name = names.pop()
+        fn = self.compiled.ik.get(name)
         phis = [np.asarray(self._leg_phi(params, k), dtype=float) for k in range(self.n_legs)]
         if fn is None or poses.ndim != 2 or not all(p.shape == (self.n_params,) for p in phis):
             return None
@@ -368,14 +450,17 @@ class KinematicModel:
             q = np.broadcast_to(fn(*[poses[:, i, None] for i in range(self.n_pose)], *P.T),
                                 (poses.shape[0], self.n_legs)).astype(float)
         ok = np.isfinite(q)
-        return np.where(ok, q, 0.0), ok
+        q = np.where(ok, q, 0.0)
+        for k in range(self.n_legs):
+            self._check_closed_form(poses, q[:, k], P[k], ok[:, k], name, k)
+        return q, ok
 
     def reachable(self, poses, params: ParameterSet) -> np.ndarray:
         """Boolean mask ``(N,)``: poses every leg can reach in the working mode."""
         poses = _as_poses(poses, self.n_pose)
         ok = np.ones(poses.shape[0], bool)
         for k in range(self.n_legs):
-            ok &= self._inverse_leg(poses, self._leg_phi(params, k), None)[1]
+            ok &= self._inverse_leg(poses, self._leg_phi(params, k), None, k)[1]
         return ok
 
     # -- forward kinematics ----------------------------------------------------------------------
@@ -387,12 +472,37 @@ class KinematicModel:
         legs than pose coordinates (redundant actuation) the stacked constraints are solved in
         the least-squares sense (Gauss-Newton): for consistent readings that is the exact pose;
         for inconsistent ones (commands of a mechanism whose geometry differs from the model)
-        it is the compromise pose minimising the constraint residuals.
+        it is the compromise pose minimising the constraint residuals. :meth:`forward_status`
+        gives the rows' status instead of raising.
 
         Raises
         ------
         ConvergenceError
             Naming the rows where no assembly was found or Newton did not converge.
+        """
+        poses, ok = self.forward_status(q, params, seed=seed, closed_form=closed_form)
+        bad = np.flatnonzero(~ok)
+        if bad.size:
+            if closed_form and self.spec.forward is not None:
+                message = f"{self.name}: no assembly in the stated mode for joint readings row(s) {_describe_indices(bad)}"
+            else:
+                what = "Newton" if self.n_legs == self.n_pose else "Gauss-Newton"
+                message = (f"{self.name}: forward kinematics ({what} on the stacked leg constraints) did not "
+                           f"converge for joint readings row(s) {_describe_indices(bad)}; try another seed")
+            raise ConvergenceError(message, indices=bad)
+        return poses
+
+    def forward_status(self, q, params: ParameterSet, *, seed=None, closed_form: bool = True
+                       ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`forward` row by row: the poses and which rows have one, instead of failing the batch.
+
+        Returns
+        -------
+        poses : ndarray, shape (N, m)
+            NaN in the rows without a pose.
+        ok : ndarray of bool, shape (N,)
+            Whether the row has an assembly in the stated mode (the closed form) or Newton
+            converged there.
         """
         q = np.asarray(q, dtype=float)
         if q.ndim == 1:
@@ -403,14 +513,8 @@ class KinematicModel:
         if closed_form and self.spec.forward is not None:
             with np.errstate(all="ignore"):
                 poses = np.asarray(self.spec.forward(q, phis), dtype=float)
-            bad = np.flatnonzero(~np.isfinite(poses).all(axis=1))
-            if bad.size:
-                raise ConvergenceError(
-                    f"{self.name}: no assembly in the stated mode for joint readings row(s) "
-                    f"{_describe_indices(bad)}",
-                    indices=bad,
-                )
-            return poses
+            ok = np.isfinite(poses).all(axis=1)
+            return np.where(ok[:, None], poses, np.nan), ok
         if seed is None:
             if self.spec.home is None:
                 raise DataError(f"{self.name}: forward kinematics needs a seed pose (the plugin gives no home)")
@@ -419,8 +523,9 @@ class KinematicModel:
         if q.shape[0] == 1:  # one pose: Newton in Python floats (no array overhead), same iteration
             one = self._newton_r_one(r[0], q[0], phis)
             if one is not None:
-                return one[None, :]
-        return self._newton_r(r, q, phis)
+                return one[None, :], np.ones(1, bool)
+        r, ok = self._newton_r(r, q, phis)
+        return np.where(ok[:, None], r, np.nan), ok
 
     def _newton_r_one(self, r0: np.ndarray, q: np.ndarray, phis) -> np.ndarray | None:
         """:meth:`_newton_r` for one pose, the constraints evaluated on Python floats.
@@ -498,7 +603,7 @@ class KinematicModel:
             F[:, k], Fq[:, k], Fr[:, k, :] = d.f, d.f_q, d.f_r
         return F, Fq, Fr
 
-    def _newton_r(self, r, q, phis) -> np.ndarray:
+    def _newton_r(self, r, q, phis) -> tuple[np.ndarray, np.ndarray]:
         square = self.n_legs == self.n_pose
         active = np.ones(r.shape[0], bool)
         converged = np.zeros(r.shape[0], bool)
@@ -525,15 +630,7 @@ class KinematicModel:
             ok &= np.abs(F).max(axis=1) < 1e-9
         else:  # a compromise pose leaves residuals: require a converged Gauss-Newton instead
             ok &= converged
-        bad = np.flatnonzero(~ok)
-        if bad.size:
-            what = "Newton" if square else "Gauss-Newton"
-            raise ConvergenceError(
-                f"{self.name}: forward kinematics ({what} on the stacked leg constraints) did not "
-                f"converge for joint readings row(s) {_describe_indices(bad)}; try another seed",
-                indices=bad,
-            )
-        return r
+        return r, ok
 
     # -- Jacobians -------------------------------------------------------------------------------
     def identification_jacobian(self, leg: int | str, poses, phi, q=None) -> np.ndarray:
@@ -627,7 +724,7 @@ class KinematicModel:
         q = np.zeros((n, self.n_legs))
         ok = np.ones(n, bool)
         for k in range(self.n_legs):
-            q[:, k], okk = self._inverse_leg(poses, self._leg_phi(params, k), None)
+            q[:, k], okk = self._inverse_leg(poses, self._leg_phi(params, k), None, k)
             ok &= okk
         return q, ok
 

@@ -75,6 +75,22 @@ def _done(value: Any) -> Future:
     return fut
 
 
+def _statistics_entry(ident: IdentificationResult) -> dict[str, Any]:
+    """A leg's degrees of freedom and the 99 % band of its chi2/dof (:mod:`pmcal._checks`)."""
+    from ._checks import chi2_band
+
+    dof = ident.dof
+    band = chi2_band(dof)
+    return {"dof": int(dof), "chi2_band": None if band is None else [band[0], band[1]]}
+
+
+def _scale_of(ident: IdentificationResult, basis: str) -> float:
+    """The factor from a leg's reported standard errors to those scaled by its residuals."""
+    if basis != "stated noise" or not np.isfinite(ident.chi2_dof) or ident.dof <= 0:
+        return 1.0
+    return float(np.sqrt(ident.chi2_dof))
+
+
 def _where(meas: Measurements, row: int) -> str:
     return meas.where(row)
 
@@ -212,6 +228,18 @@ class CalibrationResult:
     full_covariance : ndarray
         Covariance of every leg parameter then every shared parameter (``covariance`` is its
         legs block).
+    rejected : list of dict
+        Rows the outlier test rejected (file workflow, :mod:`pmcal._robust`), the largest
+        statistic first: ``line``, ``row``, ``leg``, ``residual``, ``statistic``, ``critical``...
+    excluded_lines : list of int
+        File lines excluded on request (``--exclude-lines``).
+    outlier_test : dict or None
+        The outlier test that ran (threshold, policy), or None.
+    checks : list of dict
+        The statistics' self-checks (:mod:`pmcal._checks`): each ``kind``, ``leg`` (or None)
+        and ``message``; a plain warning for the user.
+    std_basis : str
+        What the reported standard errors rest on: ``"stated noise"`` or ``"scaled by chi2/dof"``.
     """
 
     mechanism: str
@@ -235,6 +263,11 @@ class CalibrationResult:
     gauge: dict | None = None
     setup: dict = field(default_factory=dict)
     full_covariance: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)), repr=False)
+    rejected: list[dict[str, Any]] = field(default_factory=list)
+    excluded_lines: list[int] = field(default_factory=list)
+    outlier_test: dict | None = None
+    checks: list[dict[str, Any]] = field(default_factory=list)
+    std_basis: str = "stated noise"
 
     # -- the views of the file workflow's former report --------------------------------------
     @property
@@ -285,6 +318,7 @@ class CalibrationResult:
                 entry["estimated"] = float(lo.estimate[j])
                 entry["std"] = float(lo.std[j])
                 entry["crb"] = float(lo.crb_std[j])
+                entry["std_scaled"] = float(lo.std[j] * _scale_of(ident, self.std_basis))
                 if name in ident.fixed:
                     entry["fixed"] = True
                 if ident.gauge and f"{lo.leg}.{name}" in ident.gauge["held"]:
@@ -302,6 +336,7 @@ class CalibrationResult:
                 "identifiability": ident.identifiability.as_dict(),
                 "residual_rms": float(np.sqrt(np.mean(resid**2))),
                 "chi2_dof": float(ident.chi2_dof),
+                **_statistics_entry(ident),
                 "parameters": params,
                 "outliers": [o["line"] if o["line"] is not None else o["row"] for o in self.outliers if o["leg"] == lo.leg],
             })
@@ -318,6 +353,11 @@ class CalibrationResult:
             "shared": [dict(s) for s in self.shared],
             "gauge": self.gauge,
             "setup": dict(self.setup),
+            "rejected": [dict(o) for o in self.rejected],
+            "excluded_lines": list(self.excluded_lines),
+            "outlier_test": self.outlier_test,
+            "checks": [dict(c) for c in self.checks],
+            "std_basis": self.std_basis,
         }
 
 
@@ -391,10 +431,15 @@ class CalibrationProtocol:
             self._check_rows_fix_poses(model)
         get_criterion(criterion)
         n_free = int(model.free.sum())
-        if int(poses_per_leg) < n_free:
+        rows = self.strategy.rows_per_leg(model, int(poses_per_leg))
+        leg, fewest = min(rows.items(), key=lambda kv: kv[1])
+        if int(poses_per_leg) < 1 or fewest < n_free:
+            per_pose = max(fewest / max(int(poses_per_leg), 1), 1.0)
             raise DataError(
-                f"{poses_per_leg} poses per leg cannot identify {n_free} parameters per leg; "
-                f"use at least {n_free} (two to three times as many is the rule of thumb)"
+                f"{poses_per_leg} poses per leg cannot identify {n_free} parameters per leg: with the "
+                f"{self.strategy.name} strategy leg {leg} gets {fewest} rows; use at least "
+                f"{max(1, int(np.ceil(n_free / per_pose)))} poses per leg (two to three times as many rows as "
+                "parameters is the rule of thumb)"
             )
         self.model = model
         self.estimator = get_estimator(method, weighted=weighted)
@@ -711,9 +756,12 @@ class CalibrationProtocol:
         """
         pool = self.candidates()
         n = self.poses_per_leg if poses_per_leg is None else int(poses_per_leg)
-        if n < 1 or (measured is None and n < int(self.model.free.sum())):
-            raise DataError(f"{n} new poses per leg: give at least 1 with measured poses, and "
-                            f"{int(self.model.free.sum())} (the free parameters per leg) without")
+        n_free = int(self.model.free.sum())
+        fewest = min(self.strategy.rows_per_leg(self.model, n).values())
+        if n < 1 or (measured is None and fewest < n_free):
+            raise DataError(f"{n} new poses per leg: give at least 1 with measured poses, and without them enough "
+                            f"that every leg gets {n_free} rows (the free parameters per leg; the {self.strategy.name} "
+                            f"strategy gives {fewest})")
         tasks = tuple(self.strategy.design_tasks(self.model, n))
         designs: dict[str, tuple[np.ndarray, DesignResult]] = {}
         subs = [] if measured is None else self.strategy.subproblems(self.model, measured)
@@ -754,11 +802,16 @@ class CalibrationProtocol:
         except UnreachablePoseError as exc:
             if measurements.lines is None:
                 raise
-            where = ""
-            if exc.indices is not None and len(exc.indices):
-                where = f", {_where(measurements, int(rows[int(exc.indices[0])]))}"
-            raise UnreachablePoseError(f"{measurements.source}{where}: during identification: {exc}", leg=exc.leg,
-                                       indices=exc.indices) from exc
+            if exc.indices is None or not len(exc.indices):
+                raise UnreachablePoseError(f"{measurements.source}: during identification: {exc}", leg=exc.leg,
+                                           indices=exc.indices) from exc
+            bad = [int(rows[int(i)]) for i in exc.indices]  # the problem's rows -> the file's lines
+            pose = ", ".join(f"{c}={v!r}" for c, v in zip(self.model.pose_names, measurements.poses[bad[0]].tolist()))
+            more = (f"; {len(bad)} such rows, on lines {', '.join(str(int(measurements.lines[b])) for b in bad[:8])}"
+                    + (" ..." if len(bad) > 8 else "") if len(bad) > 1 else "")
+            raise UnreachablePoseError(
+                f"{_where(measurements, bad[0])}: leg {exc.leg!r} of {self.model.name} cannot reach the measured pose "
+                f"({pose}, SI units) with the starting parameters{more}", leg=exc.leg, indices=np.array(bad)) from exc
 
     def _execute(self, g: nx.DiGraph, handlers: dict[str, Callable[[str, Any, dict], Future]]) -> dict[str, Any]:
         """Run the graph's nodes in a deterministic order; each handler returns a future."""
@@ -956,6 +1009,7 @@ class CalibrationProtocol:
             row = int(rows[r]) if rows is not None else int(r)
             out.append({"leg": ident.legs[i], "row": row,
                         "line": None if measured.lines is None or rows is None else int(measured.lines[row]),
+                        "file": measured.file_of(row) if rows is not None else measured.source,
                         "residual": float(ident.residuals[r, i]), "whitened": float(white[r, i])})
         return out
 

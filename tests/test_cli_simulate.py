@@ -84,13 +84,13 @@ def test_compare_flags_a_systematic_error(capsys, monkeypatch):
     # a simulator whose joint readings carry a constant offset: every trial is biased alike
     import pmcal._simulation as simulation
 
-    true_poses = simulation.VirtualMechanism.true_poses
+    truth = simulation.VirtualMechanism.truth
 
     def biased(self, poses):
-        q, reached = true_poses(self, poses)
-        return q + 1e-2, reached
+        q, reached, ok = truth(self, poses)
+        return q + 1e-2, reached, ok
 
-    monkeypatch.setattr(simulation.VirtualMechanism, "true_poses", biased)
+    monkeypatch.setattr(simulation.VirtualMechanism, "truth", biased)
     assert main(["compare", "planar-5r", "--trials", "20", "--no-evaluate", "--quiet"]) == 0
     out = capsys.readouterr().out
     assert "WARNING: systematic errors (|bias z| > 5)" in out and "gamma" in out
@@ -148,10 +148,10 @@ def test_pmcal_import_does_not_import_matplotlib():
     import subprocess
     import sys
 
-    code = "import sys, pmcal, pmcal.plots, pmcal.cli; print('matplotlib' in sys.modules)"
+    code = ("import sys, pmcal, pmcal.plots, pmcal.cli; print('matplotlib' in sys.modules, "
+            "callable(pmcal.plots.plot_error_map), 'matplotlib' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    assert out.strip() == "False"
-    assert np.isfinite(1.0)
+    assert out.split() == ["False", "True", "False"]  # the plotting functions are there, matplotlib is not loaded
 
 
 def test_demo_without_matplotlib(capsys, tmp_path, monkeypatch):

@@ -177,7 +177,8 @@ def test_newton_inverse_kinematics_without_closed_form(model5r):
     x, y = sympy.symbols("x y", real=True)
     seeds = [pmcal.IKBranch("elbows out", seed=b.solution + 0.05) for b in planar5r.LEG.ik_branches[:1]]
     leg = dataclasses.replace(planar5r.LEG, ik_branches=tuple(seeds))
-    newton_model = pmcal.build_model(dataclasses.replace(planar5r.SPEC, name="newton-5r", leg=leg))
+    legs = tuple(dataclasses.replace(d, modes=None) for d in planar5r.SPEC.legs)  # the one branch, for every leg
+    newton_model = pmcal.build_model(dataclasses.replace(planar5r.SPEC, name="newton-5r", leg=leg, legs=legs))
     poses = model5r.workspace().sample(200, np.random.default_rng(6))
     assert np.abs(newton_model.inverse(poses, model5r.nominal) - model5r.inverse(poses, model5r.nominal)).max() < 1e-12
 
@@ -243,8 +244,10 @@ def _brute_force_usable(P, params, margin):
         fq = -(u * dB).sum(axis=1)
         G[:, k, :] = -u / fq[:, None]
         D[:, k, :] = u
-    s = np.linalg.svd(G, compute_uv=False)
-    cond = s[:, 1] / s[:, 0]
+    finite = np.isfinite(G).all(axis=(1, 2))  # unreachable poses hold inf/NaN: LAPACK (numpy >= 2.5) refuses them
+    s = np.ones((len(G), 2))
+    s[finite] = np.linalg.svd(G[finite], compute_uv=False)
+    cond = np.where(finite, s[:, 1] / s[:, 0], 0.0)
     sign = np.sign(np.linalg.det(D))
     return ok & (cond >= margin) & (cond > 0) & (sign == sign[np.argmin(np.hypot(x, y - 1.2))])
 

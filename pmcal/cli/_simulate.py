@@ -24,6 +24,7 @@ from .._strategies import STRATEGIES as STRATEGY_TABLE
 from .._strategies import strategy_label
 from .._types import NoiseModel
 from ..exceptions import DataError
+from ._checks import count, output_folder, refuse_overwriting, seed
 from ._choices import add_criterion, add_method, add_strategy, add_weighting, strategy_entries
 from ._model_args import add_mechanism_arguments, model_from, provenance_of, sigmas
 from ._setup_args import add_setup_arguments, setup_from
@@ -45,8 +46,9 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--poses-per-leg", type=int, default=18, metavar="N",
                    help="poses designed per leg; the traditional strategy designs N * legs common poses, "
                         "so both measure as many poses (default: 18)")
-    p.add_argument("--seed", type=int, default=0, metavar="S",
-                   help="seed of every random draw: candidate poses, noise, real parameters (default: 0)")
+    p.add_argument("--seed", type=seed, default=0, metavar="S",
+                   help="seed of every random draw: candidate poses, noise, real parameters (an integer >= 0; "
+                        "default: 0)")
     p.add_argument("--noise", type=float, default=None, metavar="SIGMA",
                    help="standard deviation of the measurement noise, the same for every pose coordinate "
                         "(m or rad) and joint reading (rad or m, as the joint); default: the plugin's noise model (or "
@@ -71,7 +73,7 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--executor", choices=EXECUTORS, default="serial",
                    help="where tasks run: serial (default), a local process pool, or a Dask cluster; "
                         "the same seed gives the same numbers on every executor")
-    p.add_argument("--workers", type=int, default=None, metavar="N",
+    p.add_argument("--workers", type=count(1, "workers"), default=None, metavar="N",
                    help="worker processes for --executor process|dask (default: the CPU count)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="join an existing Dask scheduler (tcp://host:port) instead of starting a local cluster")
@@ -126,7 +128,8 @@ def register(sub) -> None:
     )
     p.add_argument("--out", type=Path, default=Path("pmcal-demo"), metavar="DIR",
                    help="folder the figures are written to (default: ./pmcal-demo)")
-    p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of every random draw (default: 0)")
+    p.add_argument("--seed", type=seed, default=0, metavar="S",
+                   help="seed of every random draw (an integer >= 0; default: 0)")
     p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
     p.add_argument("--quiet", action="store_true", help="print only one line per strategy")
     p.set_defaults(func=cmd_demo)
@@ -156,8 +159,14 @@ def _noise_dict(noise: NoiseModel) -> dict[str, Any]:
     return {"pose": float(pose) if pose.ndim == 0 else pose.tolist(), "joint": float(noise.joint)}
 
 
-def _check_counts(model: KinematicModel, poses_per_leg: int) -> None:
-    if poses_per_leg < model.n_params:
+def _check_counts(model: KinematicModel, poses_per_leg: int, strategies=("divide-and-conquer",)) -> None:
+    """Refuse a pose count that leaves some leg's problem with fewer rows than parameters (strategies or protocols)."""
+    from .._protocols import resolve_protocol
+    from .._strategies import get_strategy
+
+    rows = min(min(get_strategy(resolve_protocol(s)[1]["strategy"]).rows_per_leg(model, poses_per_leg).values())
+               for s in strategies)
+    if poses_per_leg < 1 or rows < model.n_params:
         raise DataError(
             f"--poses-per-leg {poses_per_leg} is fewer than the {model.n_params} parameters of each leg of "
             f"{model.name}: use at least {model.n_params} (two to three times as many is the rule of thumb)"
@@ -306,22 +315,25 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from .._studies import real_parameters, run_simulation
 
     model = model_from(args)
-    _check_counts(model, args.poses_per_leg)
+    strategies = strategy_entries(args, DEFAULT_STUDY)
+    _check_counts(model, args.poses_per_leg, strategies)
     noise = _noise(model, args)
     real, real_info = real_parameters(model, args.real_sigma, args.seed)
-    strategies = strategy_entries(args, DEFAULT_STUDY)
     setup = setup_from(args, model)
     if args.write_measurements is not None and len(strategies) != 1:
         raise DataError("--write-measurements writes one strategy's measurements: add --strategy "
                         f"{' or --strategy '.join(DEFAULT_STUDY)}")
+    refuse_overwriting(args.write_measurements, "--write-measurements", machine=getattr(args, "machine", None))
+    if args.plots is not None:
+        if not _have_matplotlib():
+            raise DataError("--plots needs matplotlib: pip install 'pmcal[plot]'")
+        output_folder(args.plots, "--plots")  # before the work: a file or an unwritable folder is refused now
     with make_executor(args.executor, workers=args.workers, scheduler=args.scheduler) as executor:
         results = run_simulation(model, strategies, poses_per_leg=args.poses_per_leg, seed=args.seed, noise=noise,
                                  real=real, margin=args.margin, weighted=args.weighted, pooled=args.pooled,
                                  criterion=args.criterion, method=args.method, executor=executor, setup=setup)
     figures: list[str] = []
     if args.plots is not None:
-        if not _have_matplotlib():
-            raise DataError("--plots needs matplotlib: pip install 'pmcal[plot]'")
         figures = _plots(model, results, args.plots)
     if args.write_measurements is not None:
         from .._io import write_measurements
@@ -343,6 +355,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         _dump(doc)
         return 0
     print(format_summary(model, results, quiet=args.quiet))
+    _notice_skipped(results)
     for f in written:
         print(f"wrote {f}")
     return 0
@@ -354,6 +367,16 @@ def _settings_text(options: dict) -> str:
         return "settings unknown"
     weighting = "weighted" if options.get("weighted") else "ordinary least squares"
     return f"{strategy_label(options['strategy'])}, {weighting}, {options.get('criterion')}"
+
+
+def _notice_skipped(results: dict[str, CalibrationResult]) -> None:
+    """One line per strategy that skipped designed poses or redrew measurements (stderr)."""
+    for name, res in results.items():
+        skipped, redrawn = res.options.get("skipped_poses", 0), res.options.get("redrawn_measurements", 0)
+        if skipped or redrawn:
+            print(f"pmcal simulate: notice: {name}: {skipped} designed pose(s) skipped (the real mechanism does not "
+                  f"reach them in the assembly mode within the nominal legs' reach), {redrawn} measurement(s) redrawn "
+                  "(the noise put the pose out of the nominal legs' reach)", file=sys.stderr)
 
 
 def format_compare(mc) -> str:
@@ -406,15 +429,24 @@ def format_compare(mc) -> str:
         if biased:
             lines.append(f"  WARNING: systematic errors (|bias z| > 5): {', '.join(biased)}; the mean error is many "
                          "standard errors from 0: measurements inconsistent with the model, or a biased estimator")
-    lines.append("(error std: spread of estimated - real over the trials; predicted: median reported standard "
+    done = d["settings"]
+    skipped = [f"{done[k]} {what}" for k, what in (
+        ("skipped_poses", "designed pose(s) out of the real mechanism's reach (or assembly mode) skipped in every trial"),
+        ("redrawn_measurements", "measurement(s) whose noise put the pose out of the nominal legs' reach redrawn"),
+        ("redrawn_real", "draw(s) of real parameters that could not reach every designed pose redrawn"))
+        if done.get(k)]
+    if skipped:
+        lines.append("  notice: " + "; ".join(skipped))
+    lines.append("(error std: spread of estimated - real over the converged trials; predicted: median reported standard "
                  "error; CRB: Cramer-Rao bound; bias z: mean error / (error std / sqrt(trials)), about N(0, 1) "
                  "without bias; SI units of each parameter)")
     if len(strategies) == 2:
         a, b = strategies
         sa, sb = mc.statistics[a], mc.statistics[b]
         verdict = []
-        if sa.rms_after.size and sb.rms_after.size:
-            ma, mb = float(np.median(sa.rms_after)), float(np.median(sb.rms_after))
+        ra, rb = sa.rms_summary(sa.rms_after), sb.rms_summary(sb.rms_after)
+        if ra.size and rb.size:
+            ma, mb = float(np.median(ra)), float(np.median(rb))
             if ma == mb:
                 verdict.append(f"Both strategies had the same median workspace RMS ({ma:.3e} m)")
             else:
@@ -450,7 +482,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from .._studies import stated_noise
 
     model = model_from(args)
-    _check_counts(model, args.poses_per_leg)
+    entries = tuple(strategy_entries(args, DEFAULT_STUDY))
+    _check_counts(model, args.poses_per_leg, entries)
     if args.trials < 2:
         raise DataError(f"--trials must be at least 2 to estimate a spread, got {args.trials}")
     noise = _noise(model, args)
@@ -459,7 +492,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     if args.real_sigma is not None and (not math.isfinite(args.real_sigma) or args.real_sigma < 0):
         raise DataError(f"--real-sigma must be a finite standard deviation >= 0, got {args.real_sigma}")
     with make_executor(args.executor, workers=args.workers, scheduler=args.scheduler) as executor:
-        mc = monte_carlo(model, trials=args.trials, seed=args.seed, strategies=tuple(strategy_entries(args, DEFAULT_STUDY)),
+        mc = monte_carlo(model, trials=args.trials, seed=args.seed, strategies=entries,
                          bound=not args.no_evaluate and setup_from(args, model).is_default,
                          poses_per_leg=args.poses_per_leg, noise=noise,
                          real_sigma=args.real_sigma, weighted=args.weighted, pooled=args.pooled,
@@ -482,6 +515,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from .._studies import real_parameters, run_simulation
 
     t0 = time.perf_counter()
+    if _have_matplotlib():
+        output_folder(args.out, "--out")  # before the work: a file or an unwritable folder is refused now
     model = build_model(_DEMO_MECHANISM)
     noise = NoiseModel(pose=_DEMO_SIGMA, joint=_DEMO_SIGMA)
     real, real_info = real_parameters(model, None, args.seed)
