@@ -256,7 +256,12 @@ class LevenbergMarquardt(Estimator):
             z = np.where(accept[:, None], trial, z)
             lin = lin.merge(lin2, accept)
             # converged: a tiny accepted step, or a tiny step that cannot lower the cost any more
-            done = active & small & (accept | np.isfinite(cost2))
+            # because there is nothing left to gain (not merely because the damping made it tiny)
+            rejected_small = active & small & ~accept & np.isfinite(cost2)
+            stalled = np.zeros(T, bool)
+            if rejected_small.any():
+                stalled = rejected_small & ~self._at_minimum(lin, cost, R=lin.b.shape[1])
+            done = active & small & (accept | (rejected_small & ~stalled))
             done |= active & (np.where(accept, cost2, cost) <= 0.0)
             cost = np.where(accept, cost2, cost)
             with np.errstate(all="ignore"):
@@ -267,12 +272,33 @@ class LevenbergMarquardt(Estimator):
                 status[t] = f"converged: step below xtol={self.xtol:g}"
             success |= done
             active &= ~done
-            stuck = active & (lam > 1e16)
-            for t in np.flatnonzero(stuck):
+            for t in np.flatnonzero(stalled & active):
+                status[t] = ("diverged: no step lowers the cost although the linear model predicts a reduction "
+                             "(the damping shrank the step to nothing: a start far from the data's minimum)")
+            stuck = active & ((lam > 1e16) | stalled)
+            for t in np.flatnonzero(active & (lam > 1e16) & ~stalled):
                 status[t] = "diverged: no step lowers the cost (damping above 1e16)"
             diverged |= stuck
             active &= ~stuck
         return EstimatorFit(z, evaluations, success, tuple(status), diverged)
+
+
+    #: Largest predicted gain of a converged fit (fraction of the cost).
+    #:
+    #: A rejected tiny step ends the fit as converged only when the undamped step's predicted
+    #: reduction of the cost is below this fraction of it (or the residuals are at round-off).
+    #: At a minimum it is round-off or the linearisation's approximation (about 1e-7 for the
+    #: joint errors-in-variables weighting of the 5R); a fit stuck at a far start predicts
+    #: removing nearly all of the cost (0.995 with swapped readings).
+    minimum_gain: ClassVar[float] = 1e-3
+
+    def _at_minimum(self, lin, cost: np.ndarray, R: int) -> np.ndarray:
+        """Per problem: nothing left to gain (the Gauss-Newton step's predicted reduction is nil)."""
+        gn = lin.step(None)
+        gn[~np.isfinite(gn)] = 0.0
+        with np.errstate(all="ignore"):
+            gain = (cost - lin.model_cost(gn)) / cost
+        return ~(gain > self.minimum_gain) | (cost <= 0.5 * R * 1e-24)
 
 
 #: The estimators, by method name.

@@ -110,7 +110,13 @@ class StrategyStatistics:
         return np.median(self.reported_std[self.used], axis=0)
 
     def rms_summary(self, values: np.ndarray) -> np.ndarray:
-        """``values`` (one per trial, e.g. ``rms_after``) of the converged trials where finite."""
+        """``values`` (one per trial, e.g. ``rms_after``) of the converged trials where finite.
+
+        Returns
+        -------
+        ndarray
+            Those values (``values`` unchanged when it is not one per trial).
+        """
         v = np.asarray(values, float)
         if v.shape != self.used.shape:
             return v

@@ -201,6 +201,23 @@ def test_bad_input(case, argv, status, needles, files, capsys, tmp_path, monkeyp
         assert len(err.strip().splitlines()) == 1, err
 
 
+def test_a_stalled_levenberg_marquardt_fit_is_not_called_converged(files, capsys, tmp_path):
+    """Swapped readings, the recommended (joint, weighted) protocol: the damping shrinks every step to nothing."""
+    out = tmp_path / "o.json"
+    got, _, err = _run(["identify", "planar-5r", str(files["swapped"]), "--method", "levenberg-marquardt",
+                        "-o", str(out)], capsys)
+    assert got == 1 and "Traceback" not in err
+    assert "did not converge (diverged: no step lowers the cost although the linear model predicts a reduction" in err
+    assert "the columns q1 and q2 look swapped" in err
+    legs = json.loads(out.read_text())["report"]["legs"]
+    assert legs and not any(leg["converged"] for leg in legs)
+    # the same estimator on the good file still converges (its rejected last steps are at the minimum)
+    got, _, err = _run(["identify", "planar-5r", str(files["meas"]), "--method", "levenberg-marquardt",
+                        "-o", str(tmp_path / "good.json")], capsys)
+    assert got == 0, err
+    assert all(leg["converged"] for leg in json.loads((tmp_path / "good.json").read_text())["report"]["legs"])
+
+
 def test_unreachable_dask_scheduler_is_one_line_and_quick(capsys, monkeypatch):
     pytest.importorskip("distributed")
     import pmcal._executors as executors

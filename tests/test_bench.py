@@ -17,6 +17,7 @@ def quick_results():
     return bench.run_benchmarks(quick=True)
 
 
+@pytest.mark.slow
 def test_quick_entries(quick_results):
     assert len(quick_results) >= 6
     for r in quick_results:
@@ -27,6 +28,7 @@ def test_quick_entries(quick_results):
     assert len(set(names)) == len(names)
 
 
+@pytest.mark.slow
 def test_quick_checks_reported(quick_results):
     by = {r["name"]: r["detail"] for r in quick_results}
     assert "designs equal: True" in by["pose design: exchange with rank-one updates"]
@@ -37,6 +39,7 @@ def test_quick_checks_reported(quick_results):
     assert "same numbers on every executor: True" in by["executors: serial, process pool, Dask for monte_carlo"]
 
 
+@pytest.mark.slow
 def test_fair_baselines_named(quick_results):
     """Every entry says what its baseline is; none is a finite-difference, dense or redesigning strawman."""
     by = {r["name"]: r for r in quick_results}

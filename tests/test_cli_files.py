@@ -49,6 +49,7 @@ def test_identify_round_trip_through_files(tmp_path, capsys, csv_path, model5r, 
     assert [leg["leg"] for leg in ev["held_out"]["legs"]] == ["1", "2"]
 
 
+@pytest.mark.slow
 def test_design_writes_a_plan(tmp_path, capsys, model5r):
     plan = tmp_path / "plan.csv"
     assert main(["design", "planar-5r", "--poses-per-leg", "8", "--seed", "2", "-o", str(plan)]) == 0
@@ -214,6 +215,7 @@ def test_simulate_write_measurements_needs_one_strategy(capsys, tmp_path, cli_fa
     assert not (tmp_path / "m.csv").exists()
 
 
+@pytest.mark.slow
 def test_files_carry_their_provenance(tmp_path, capsys, csv_path):
     import hashlib
 

@@ -19,6 +19,7 @@ def _json(capsys, argv: list[str]) -> dict:
     return json.loads(out)
 
 
+@pytest.mark.slow
 def test_simulate_json_keys_and_zero_noise_recovery(capsys):
     doc = _json(capsys, ["simulate", "planar-5r", "--json", "--noise", "0"])
     for key in ("mechanism", "seed", "workspace", "noise", "strategies"):
@@ -64,6 +65,7 @@ def test_simulate_real_sigma_and_text(capsys):
     assert "traditional" in out and "RMS" in out and " m" in out and "inversion cost" in out
 
 
+@pytest.mark.slow
 def test_compare_json(capsys):
     doc = _json(capsys, ["compare", "planar-5r", "--trials", "5", "--json", "--no-evaluate"])
     assert doc["trials"] == 5
@@ -80,6 +82,7 @@ def test_compare_json(capsys):
                 assert p["bias_z"] == pytest.approx(p["error_mean"] / (p["error_std"] / np.sqrt(5)))
 
 
+@pytest.mark.slow
 def test_compare_flags_a_systematic_error(capsys, monkeypatch):
     # a simulator whose joint readings carry a constant offset: every trial is biased alike
     import pmcal._simulation as simulation
@@ -96,6 +99,7 @@ def test_compare_flags_a_systematic_error(capsys, monkeypatch):
     assert "WARNING: systematic errors (|bias z| > 5)" in out and "gamma" in out
 
 
+@pytest.mark.slow
 def test_compare_text_verdict(capsys):
     assert main(["compare", "planar-5r", "--trials", "4", "--quiet"]) == 0
     out = capsys.readouterr().out.strip()

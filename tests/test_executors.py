@@ -43,6 +43,7 @@ def test_dask_local_cluster_gives_identical_results(model5r, serial):
         assert _runs(model5r, ex) == serial
 
 
+@pytest.mark.slow
 def test_cli_executor_flag(capsys):
     args = ["compare", "planar-5r", "--trials", "6", "--seed", "3", "--json", "--no-evaluate"]
     assert main(args) == 0

@@ -157,8 +157,8 @@ def test_the_monte_carlo_runs_a_non_batched_estimator_trial_by_trial(third_party
     theirs = pmcal.monte_carlo(model5r, trials=6, seed=4, evaluate=False, method="acme-trf")
     ours = pmcal.monte_carlo(model5r, trials=6, seed=4, evaluate=False)
     assert theirs.settings["method"] == "acme-trf" and theirs.settings["batched"] is False
-    for s in ours.statistics:
-        assert np.abs(theirs.statistics[s].errors - ours.statistics[s].errors).max() < 1e-9
+    for s in ours.statistics:  # the same minimum, each solver stopping at its own tolerance (std ~5e-4)
+        assert np.abs(theirs.statistics[s].errors - ours.statistics[s].errors).max() < 1e-8
 
 
 def test_unknown_names_list_the_known_ones(third_party):

@@ -133,6 +133,7 @@ def test_a_spec_can_declare_a_known_constant():
 
 
 # -- the command line ------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_cli_fix(capsys):
     assert main(["simulate", "planar-5r", "--fix", "k,gamma", "--json", "--strategy", "divide-and-conquer"]) == 0
     doc = json.loads(capsys.readouterr().out)

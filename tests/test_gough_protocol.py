@@ -49,6 +49,7 @@ def test_pure_translations_leave_parameters_unobservable(gough):
         assert f"1.{name}" in text
 
 
+@pytest.mark.slow
 def test_simulate_gough_json(capsys):
     assert main(["simulate", "gough", "--poses-per-leg", "14", "--json", "--seed", "2"]) == 0
     doc = json.loads(capsys.readouterr().out)
@@ -60,6 +61,7 @@ def test_simulate_gough_json(capsys):
         assert acc["orientation"]["rms_after"] < acc["orientation"]["rms_before"] / 10
 
 
+@pytest.mark.slow
 def test_compare_gough_reports_position_and_orientation(capsys):
     args = ["compare", "gough", "--trials", "4", "--seed", "0", "--poses-per-leg", "14", "--json"]
     assert main(args) == 0

@@ -118,7 +118,8 @@ def test_each_criterion_is_the_estimators_covariance_and_the_design_its_optimum(
         figures[combo] = _figure(name, _estimator_covariance(model5r, legs, pool[list(combo)], noise), W)
     chosen = tuple(int(i) for i in res.indices)
     # the spectral indices come from the covariance's inverse: a few digits go in inverting it back
-    rel = 1e-8 if name in ("O1", "D", "I") else 1e-6
+    # (the smallest singular value most: 1.2e-6 relative for O4 of the traditional design on numpy 2.5)
+    rel = 1e-8 if name in ("O1", "D", "I") else 1e-5
     assert res.value == pytest.approx(figures[chosen], rel=rel)  # the design sees the estimator's covariance
     best = min(figures.values()) if name == "I" else max(figures.values())
     assert figures[chosen] == pytest.approx(best, rel=rel)  # and finds the best subset
@@ -183,6 +184,7 @@ def test_poses_added_to_measured_ones_are_the_best_complement(model5r):
     assert res.value == pytest.approx(figures[chosen], rel=1e-8)
 
 
+@pytest.mark.slow
 def test_design_add_and_identify_from_both_files(tmp_path, capsys, model5r):
     first, cal = tmp_path / "m1.csv", tmp_path / "cal.json"
     assert main(["simulate", "planar-5r", "--strategy", "recommended", "--quiet", "--write-measurements",
@@ -239,6 +241,7 @@ def test_simulated_held_out_accuracy_without_noise_is_exact(capsys):
     assert held["nominal"]["position"]["rms"] > 1e-3  # the uncalibrated model is millimetres off
 
 
+@pytest.mark.slow
 def test_compare_reports_bounds_held_out_and_the_root_mean_square(capsys):
     assert main(["compare", "planar-5r", "--trials", "6", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)

@@ -196,6 +196,7 @@ def _alive(pid: int) -> bool:
         return False
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not os.path.isdir("/proc"), reason="reads the process tree from /proc")
 def test_sigterm_leaves_no_orphan_workers(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "pmcal", "compare", "planar-5r", "--trials", "200000", "--executor",

@@ -108,6 +108,7 @@ def test_5r_seen_by_a_planar_sensor_zero_noise(model5r, sensor_5r):
         assert result.accuracy["rms_after"] < 1e-9 < result.accuracy["rms_before"]
 
 
+@pytest.mark.slow
 def test_5r_seen_by_a_planar_sensor_monte_carlo(model5r, sensor_5r):
     mc = pmcal.monte_carlo(model5r, trials=300, seed=2, setup=sensor_5r, evaluate=False)
     for name, e in mc.to_dict()["strategies"].items():

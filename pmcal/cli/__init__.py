@@ -86,16 +86,19 @@ def _on_sigterm(signum, frame) -> None:  # pragma: no cover - exercised in a sub
 
 
 def _one_line_warnings(previous):
-    """A ``warnings.showwarning`` printing pmcal's own warnings as one line (no source path); others via ``previous``."""
+    """A ``warnings.formatwarning`` giving pmcal's own warnings as one line (no source path); others via ``previous``.
 
-    def show(message, category, filename, lineno, file=None, line=None) -> None:
+    Only the text is changed (not ``showwarning``), so code that records warnings (pytest's
+    ``warns``, ``catch_warnings(record=True)``) still records them.
+    """
+
+    def format_(message, category, filename, lineno, line=None) -> str:
         if issubclass(category, PmcalWarning):
             text = str(message)
-            print(f"pmcal: warning: {text[6:] if text.startswith('pmcal ') else text}", file=sys.stderr)
-            return
-        previous(message, category, filename, lineno, file, line)
+            return f"pmcal: warning: {text[6:] if text.startswith('pmcal ') else text}\n"
+        return previous(message, category, filename, lineno, line)
 
-    return show
+    return format_
 
 
 def _quiet_stdout() -> None:
@@ -109,12 +112,12 @@ def _quiet_stdout() -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
-    shown = warnings.showwarning
-    warnings.showwarning = _one_line_warnings(shown)
+    shown = warnings.formatwarning
+    warnings.formatwarning = _one_line_warnings(shown)
     try:
         return _main(argv)
     finally:
-        warnings.showwarning = shown
+        warnings.formatwarning = shown
 
 
 def _main(argv: Sequence[str] | None) -> int:
