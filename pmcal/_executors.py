@@ -88,6 +88,7 @@ def make_executor(kind: str = "serial", *, workers: int | None = None, scheduler
         with client:
             yield client
         return
-    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None) as cluster, Client(cluster) as client:
+    # no dashboard, and the scheduler's HTTP endpoints on a free port (not 8787: two studies may run at once)
+    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None,
+                      scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}) as cluster, Client(cluster) as client:
         yield client

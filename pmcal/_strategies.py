@@ -344,6 +344,11 @@ class PooledDivideAndConquer(DivideAndConquer):
         return measurements.rows_for(k, pooled=True)
 
 
+def _every_leg_every_row(model: KinematicModel, measurements: Measurements) -> list[Subproblem]:
+    """The one identification problem of the strategies that identify every leg at once from every row."""
+    return [Subproblem("all", tuple(range(model.n_legs)), np.arange(len(measurements)))]
+
+
 class JointDivideAndConquer(PooledDivideAndConquer):
     """Per-leg designs, every encoder read, and every leg identified at once (the joint estimator).
 
@@ -381,7 +386,7 @@ class JointDivideAndConquer(PooledDivideAndConquer):
         list of Subproblem
             One problem: every leg, every row.
         """
-        return [Subproblem("all", tuple(range(model.n_legs)), np.arange(len(measurements)))]
+        return _every_leg_every_row(model, measurements)
 
     def check_rows(self, model: KinematicModel, measurements: Measurements) -> None:
         """Every leg needs as many rows as free parameters (it reads every row)."""
@@ -421,7 +426,7 @@ class Traditional(Strategy):
         list of Subproblem
             One problem: every leg, every row.
         """
-        return [Subproblem("all", tuple(range(model.n_legs)), np.arange(len(measurements)))]
+        return _every_leg_every_row(model, measurements)
 
 
 class CoupledDivideAndConquer(DivideAndConquer):

@@ -300,17 +300,21 @@ def test_broken_pipe_prints_nothing():
 
 
 # -- what the catalogue must show ------------------------------------------------------------
-def test_a_corrupted_reading_stays_within_five_reported_standard_errors(files, model5r):
-    """One joint reading off by 0.05 rad among 36 rows: rejected by its line, the calibration within 5 std of the truth."""
+@pytest.mark.parametrize("strategy", ["divide-and-conquer", "recommended"])
+def test_a_corrupted_reading_stays_within_five_reported_standard_errors(files, model5r, strategy):
+    """One joint reading off by 0.05 rad among 36 rows: rejected by its line, the calibration within 5 std of the truth.
+
+    For the paper's protocol (the Python default) and the recommended one (the command line's).
+    """
     from pmcal._workflow import identify_measurements
 
     meas = read_measurements(files["corrupt"], model5r)
     real = model5r.default_real.array
-    kept = identify_measurements(model5r, meas, outliers="keep")
+    kept = identify_measurements(model5r, meas, outliers="keep", strategy=strategy)
     z_kept = np.abs(kept.parameters.array - real) / kept.std
     assert z_kept.max() > 20  # without the test: many reported standard errors off
     assert any(c["kind"] == "chi2" for c in kept.checks)  # and said so
-    robust = identify_measurements(model5r, meas)
+    robust = identify_measurements(model5r, meas, strategy=strategy)
     assert [r["line"] for r in robust.rejected] == [files["bad_line"]]
     assert robust.rejected[0]["leg"] == "1" and robust.rejected[0]["statistic"] > robust.rejected[0]["critical"]
     z = np.abs(robust.parameters.array - real) / robust.std
