@@ -586,6 +586,39 @@ class DesignCriterion(ABC):
         """
         return GenericScorer(self, blocks, scale, W)
 
+    def continuous_gradient(self, Minv: np.ndarray, W: np.ndarray | None = None) -> np.ndarray:
+        """The matrix ``G`` of the criterion's directional derivative at a continuous design.
+
+        At the continuous design of information ``M`` the derivative towards candidate ``j`` is
+        ``d_j = tr(B_j^T B_j G)``: the multiplicative algorithm of
+        :func:`pmcal.continuous_design` and its equivalence-theorem gap use it. Criteria that
+        do not implement it have no continuous design (the default raises).
+
+        Parameters
+        ----------
+        Minv : numpy.ndarray, shape (n, n)
+            The inverse of the (equilibrated) information matrix.
+        W : numpy.ndarray, shape (n, n), optional
+            The (equilibrated) prediction matrix, given when :attr:`needs_prediction` is True.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, n)
+
+        Raises
+        ------
+        NotImplementedError
+            For a criterion without one (the spectral indices O2 to O5).
+        """
+        raise NotImplementedError(f"the {self.name!r} design criterion has no continuous design in pmcal (its "
+                                  "directional derivative, continuous_gradient, is not implemented); the D (O1) "
+                                  "and I criteria have one")
+
+    @property
+    def has_continuous(self) -> bool:
+        """Whether the criterion implements :meth:`continuous_gradient` (a continuous design and its bound)."""
+        return type(self).continuous_gradient is not DesignCriterion.continuous_gradient
+
     def __repr__(self) -> str:
         return f"<{type(self).__name__} {getattr(self, 'name', '?')!r}>"
 
@@ -659,6 +692,15 @@ class DOptimal(SpectralCriterion):
 
     def equilibrated_values(self, Ms: np.ndarray, W: np.ndarray | None, scale: np.ndarray) -> np.ndarray:  # noqa: D102
         return self.values(Ms) + 2.0 * float(np.log(scale).sum())
+
+    def continuous_gradient(self, Minv: np.ndarray, W: np.ndarray | None = None) -> np.ndarray:
+        """``M^-1``: the derivative of ``log det M``.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, n)
+        """
+        return Minv
 
     def scorer(self, blocks: np.ndarray, scale: np.ndarray, W: np.ndarray | None) -> DesignScorer:  # noqa: D102
         return FedorovScorer(self, blocks, scale, W)
@@ -741,6 +783,17 @@ class IOptimal(DesignCriterion):
 
     def scorer(self, blocks: np.ndarray, scale: np.ndarray, W: np.ndarray | None) -> DesignScorer:  # noqa: D102
         return WoodburyTraceScorer(self, blocks, scale, W)
+
+    def continuous_gradient(self, Minv: np.ndarray, W: np.ndarray | None = None) -> np.ndarray:
+        """``M^-1 W M^-1``: the derivative of ``-tr(W M^-1)``.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, n)
+        """
+        if W is None:
+            raise DataError("criterion 'I' needs W, the symmetric PSD (n, n) prediction matrix; none was given")
+        return Minv @ W @ Minv
 
 
 # --------------------------------------------------------------------------------------------

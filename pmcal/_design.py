@@ -729,7 +729,7 @@ class ContinuousDesign:
         return np.sort(np.argsort(-self.weights, kind="stable")[:n])
 
 
-def continuous_design(pool: Any, n_poses: int, *, criterion: str = "O1", prediction: Any = None,
+def continuous_design(pool: Any, n_poses: int, *, criterion: str | DesignCriterion = "O1", prediction: Any = None,
                       max_iter: int = 5000, tol: float = 1e-4) -> ContinuousDesign:
     """The continuous D- or I-optimal design over a pool, by the multiplicative algorithm.
 
@@ -746,7 +746,9 @@ def continuous_design(pool: Any, n_poses: int, *, criterion: str = "O1", predict
         Candidate blocks, as for :func:`exchange_design`.
     n_poses : int
         The number of poses the bound is for.
-    criterion : {"O1", "D", "I"}
+    criterion : str or DesignCriterion
+        A criterion with a continuous design (:attr:`~pmcal.DesignCriterion.has_continuous`):
+        ``"O1"`` (``"D"``) or ``"I"`` among pmcal's.
     prediction : array_like, shape (n, n), optional
         ``W`` of the I criterion.
     max_iter : int
@@ -759,19 +761,21 @@ def continuous_design(pool: Any, n_poses: int, *, criterion: str = "O1", predict
     Raises
     ------
     DataError
-        On a bad pool, a criterion other than D and I, or a missing ``W`` for I.
+        On a bad pool, or a missing ``W`` for a criterion that needs one (I).
+    NotImplementedError
+        For a criterion without :meth:`~pmcal.DesignCriterion.continuous_gradient` (O2 to O5).
     """
     blocks = np.asarray(pool, dtype=float)
     if blocks.ndim == 2:
         blocks = blocks[:, None, :]
-    name = get_criterion(criterion).name
-    kind = "D" if name in ("O1", "D") else "I" if name == "I" else None
-    if kind is None:
-        raise DataError(f"continuous_design supports the D (O1) and I criteria, not {name!r}")
+    crit = get_criterion(criterion)
+    name = crit.name
+    if not crit.has_continuous:
+        crit.continuous_gradient(np.eye(blocks.shape[-1]))  # raises, naming the criterion
     W = None
-    if kind == "I":
+    if crit.needs_prediction:
         if prediction is None:
-            raise DataError("the I criterion needs prediction=W")
+            raise DataError(f"the {name} criterion needs prediction=W")
         W = np.asarray(prediction, float)
     d = np.sqrt(np.mean(blocks**2, axis=(0, 1)))
     d = np.where(d > 0, d, 1.0)
@@ -790,7 +794,7 @@ def continuous_design(pool: Any, n_poses: int, *, criterion: str = "O1", predict
                 f"the whole pool of {P} candidates leaves a parameter combination unobservable (its information "
                 "matrix is singular): no design, continuous or exact, identifies every parameter")
         Minv = np.linalg.inv(M)
-        G = Minv if Ws is None else Minv @ Ws @ Minv
+        G = crit.continuous_gradient(Minv, Ws)
         dj = np.einsum("pij,ji->p", info, G)
         mean = float(w @ dj)
         gap = float(dj.max() / mean - 1.0)
@@ -798,9 +802,5 @@ def continuous_design(pool: Any, n_poses: int, *, criterion: str = "O1", predict
             break
         w = w * dj / mean
     M = int(n_poses) * np.einsum("p,pij->ij", w, info)
-    if kind == "D":
-        value = float(np.linalg.slogdet(M)[1] + 2.0 * np.log(d).sum())
-    else:
-        assert Ws is not None
-        value = float(np.trace(Ws @ np.linalg.inv(M)))
+    value = float(crit.result_value(float(crit.equilibrated_values(M[None], W, d)[0])))
     return ContinuousDesign(w, name, value, int(n_poses), it, gap)

@@ -673,11 +673,11 @@ class CalibrationProtocol:
         it also from the ``n_poses`` candidates with the largest continuous weights finds designs
         close to the bound.
         """
-        name = get_criterion(self.criterion).name
-        if name not in ("O1", "D", "I"):
+        crit = get_criterion(self.criterion)
+        if not crit.has_continuous:
             return []
         try:
-            return [continuous_design(blocks, n_poses, criterion=name, prediction=prediction).rounded()]
+            return [continuous_design(blocks, n_poses, criterion=crit, prediction=prediction).rounded()]
         except IdentifiabilityError:  # the exchange names the unobservable combination
             return []
 

@@ -153,6 +153,22 @@ def test_the_continuous_bound_is_below_every_exact_design():
     assert exact <= 1.5 * certified  # and not a vacuous bound
 
 
+def test_the_continuous_d_design_is_below_every_exact_design_and_spectral_ones_refuse():
+    rng = np.random.default_rng(6)
+    pool = rng.normal(size=(10, 2, 4)) * np.array([1.0, 2.0, 0.5, 3.0])
+    k = 5
+    best = continuous_design(pool, k, criterion="D")
+    exact = max(float(np.linalg.slogdet(np.einsum("pri,prj->ij", pool[list(c)], pool[list(c)]))[1])
+                for c in itertools.combinations(range(len(pool)), k))
+    # log det of the continuous optimum bounds every exact design; the equivalence gap certifies it
+    assert exact <= best.value + 1e-12
+    assert best.value - exact < 1.0
+    assert pmcal.CRITERIA["O1"].has_continuous and pmcal.CRITERIA["I"].has_continuous
+    assert not pmcal.CRITERIA["O2"].has_continuous
+    with pytest.raises(NotImplementedError, match="'O2' design criterion has no continuous design"):
+        continuous_design(pool, k, criterion="O2")
+
+
 def test_accuracy_bound_of_a_design(model5r):
     proto = pmcal.CalibrationProtocol(model5r, strategy="recommended", seed=0, n_candidates=500)
     plan = proto.plan()
