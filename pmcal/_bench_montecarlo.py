@@ -172,7 +172,7 @@ def bench_monte_carlo(quick: bool = False, seed: int = 0) -> dict:
     t0 = time.perf_counter()  # what monte_carlo does once: the designs, the grid, the truths
     study = _prepare(model, seed=seed, strategies=COMPARED, poses_per_leg=18, noise=None, real=None, real_sigma=None,
                      weighted=False, pooled=False, criterion="O1", margin=None, method="gauss-newton", evaluate=True,
-                     n_grid=n_grid, n_candidates=2000, setup=None)
+                     n_grid=n_grid, n_candidates=2000, setup=None, held_out=False)
     t_plan = time.perf_counter() - t0
     plans, protos = study["plans"], study["protocols"]
     streams = {s: p.strategy.stream for s, p in protos.items()}
@@ -197,7 +197,8 @@ def bench_monte_carlo(quick: bool = False, seed: int = 0) -> dict:
     slower = _slower(per_pm, per_np, " per trial")
     detail = (
         f"5R, both strategies, {trials} trials, 18 poses per leg, workspace RMS on {len(grid)} grid points: "
-        f"pmcal monte_carlo's trials {t_pm:.2f} s = {per_pm * 1e3:.3f} ms per trial (its designs, made once "
+        f"pmcal monte_carlo's trials {t_pm:.2f} s = {per_pm * 1e3:.3f} ms per trial (without the held-out accuracy "
+        f"compare adds, which the numpy study does not compute; its designs, made once "
         f"before the trials as monte_carlo makes them, {t_plan:.2f} s apart); hand-written batched numpy study on the same "
         f"designs and noise streams (analytic Jacobian, batched Gauss-Newton, sandwich covariance, same grid) "
         f"{t_np:.2f} s = {per_np * 1e3:.3f} ms per trial; ratio per trial{slower}; statistics equal to 1e-9: "

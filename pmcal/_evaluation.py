@@ -89,7 +89,8 @@ def batch_positioning_rms(model: KinematicModel, targets, estimates: np.ndarray,
     for k in range(model.n_legs):
         q[..., k], reached = model._inverse_leg(grid, estimates[:, k], None, k)
         ok &= reached.all(axis=1)
-    q[~ok] = model.inverse(targets, model.nominal)  # placeholder commands, NaN results below
+    if not ok.all():
+        q[~ok] = model.inverse(targets, model.nominal)  # placeholder commands, NaN results below
     if all(tr is truths[0] for tr in truths):
         seed = None if model.spec.forward is not None else np.tile(targets, (T, 1))  # Newton starts at the targets
         reached_poses = model.forward(q.reshape(T * G, -1), truths[0], seed=seed).reshape(T, G, -1)

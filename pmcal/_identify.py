@@ -24,7 +24,7 @@ import numpy as np
 from . import _covariance
 from ._estimators import Estimator, EstimatorFit, get_estimator
 from ._linearization import DenseLinearization
-from ._model import KinematicModel
+from ._model import IK_RECHECK, KinematicModel
 from ._threads import small_problems
 from ._types import NoiseModel
 from .exceptions import ConvergenceError, DataError, IdentifiabilityError, NotFittedError, UnreachablePoseError
@@ -343,6 +343,7 @@ class JointSpaceProblem:
         self.sp, self.sq = _noise_vectors(model, noise)
         self.noiseless = self.sq == 0 and not np.any(self.sp)
         self.names = tuple(f"{model.legs[k]}.{model.parameter_names[j]}" for k in self.legs for j in self.free)
+        self._ik_checked: np.ndarray | None = None  # the parameters the closed-form IK was last checked at
 
     def take(self, t: int) -> JointSpaceProblem:
         """The problem of data set ``t`` alone (a batch of one)."""
@@ -385,12 +386,19 @@ class JointSpaceProblem:
         """
         T, N, L = self.n_trials, self.n_poses, len(self.legs)
         x = self.full(z)
+        # the closed-form IK is checked against the constraint at the start and whenever the parameters have
+        # moved by more than IK_RECHECK since (an iteration's small steps do not change which formula holds)
+        last = self._ik_checked
+        check = (last is None or last.shape != x.shape
+                 or bool(np.any(np.abs(x - last) > IK_RECHECK * (1.0 + np.abs(last)))))
+        if check:
+            self._ik_checked = x.copy()
         e = np.empty((T, N, L))
         C = np.empty((T, N, L, self.model.n_params))
         G = np.empty((T, N, L, self.model.n_pose))
         reached = np.empty((T, N, L), bool)
         for i in range(L):
-            q, ok = self.model._inverse_leg(self.poses, x[:, i], None, self.legs[i])
+            q, ok = self.model._inverse_leg(self.poses, x[:, i], None, self.legs[i], check=check)
             Ci, Gi = self.model._jacobians(self.poses, q, x[:, i])
             e[..., i] = self.joints[..., i] - q
             C[..., i, :] = Ci

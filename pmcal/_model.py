@@ -53,6 +53,12 @@ def _as_poses(poses, m: int, names=None) -> np.ndarray:
 #: Largest joint-reading error ``|f / f_q|`` (relative to ``1 + |q|``) a closed-form IK reading may imply: the
 #: constraint residual a reading leaves, in the reading's own units (a wrong branch is off by order one).
 IK_CHECK_TOLERANCE = 1e-7
+#: Closed-form IK results checked per call: all of them up to this many, else this many spread evenly over the
+#: batch (a wrong branch formula is wrong at every pose of its branch; the Monte Carlo's batches hold 10^4-10^5).
+IK_CHECK_SAMPLE = 256
+#: An identification re-checks its closed-form IK when a parameter has moved by more than this (relative to
+#: ``1 + |value|``) since the last check: its start, then far moves only (a diverging fit).
+IK_RECHECK = 1e-2
 
 
 def _inverse_condition(A: np.ndarray) -> np.ndarray:
@@ -336,19 +342,21 @@ class KinematicModel:
         return self._modes[self.leg_index(leg)].get(mode, mode)
 
     def _inverse_leg(self, poses: np.ndarray, phi, branch: str | None,
-                     leg: int | np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                     leg: int | np.ndarray | None = None, *, check: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """Joint readings ``(...,)`` and a reachability mask at poses ``(..., m)`` (any leading shape).
 
         ``branch`` is a working mode (default the spec's), resolved to the IK branch of leg
         ``leg`` (an index, or one per pose of a ``(N, m)`` array whose ``phi`` is ``(N, n)``); without
-        ``leg`` the mode's name is the branch.
+        ``leg`` the mode's name is the branch. ``check=False`` skips checking a closed form
+        against the constraint (:meth:`_check_closed_form`; the identification checks at its
+        start and whenever its parameters move far).
         """
         if leg is not None and np.ndim(leg) == 1 and len({self.leg_branch(int(k), branch) for k in np.atleast_1d(leg)}) > 1:
             legs = np.asarray(leg, int)
             q, ok = np.zeros(poses.shape[:-1]), np.zeros(poses.shape[:-1], bool)
             for name in dict.fromkeys(self.leg_branch(int(k), branch) for k in legs):
                 rows = np.flatnonzero([self.leg_branch(int(k), branch) == name for k in legs])
-                q[rows], ok[rows] = self._inverse_leg(poses[rows], np.asarray(phi)[rows], name)
+                q[rows], ok[rows] = self._inverse_leg(poses[rows], np.asarray(phi)[rows], name, check=check)
             return q, ok
         if leg is not None and np.size(leg):
             branch = self.leg_branch(int(np.ravel(leg)[0]), branch)
@@ -360,7 +368,8 @@ class KinematicModel:
                 q = np.broadcast_to(self.compiled.ik[branch](*r, *p), shape).astype(float)
                 ok = np.isfinite(q)
                 q = np.where(ok, q, 0.0)
-                self._check_closed_form(poses, q, phi, ok, branch, leg)
+                if check:
+                    self._check_closed_form(poses, q, phi, ok, branch, leg)
                 return q, ok
             seed_fn = self.compiled.seeds.get(branch)
             q = np.broadcast_to(seed_fn(*r, *p), shape).astype(float) if seed_fn else np.zeros(shape)
@@ -369,13 +378,28 @@ class KinematicModel:
     def _check_closed_form(self, poses: np.ndarray, q: np.ndarray, phi, ok: np.ndarray, branch: str, leg) -> None:
         """Refuse a closed-form IK whose readings do not satisfy the leg's constraint (a wrong branch formula).
 
+        Batches of more than :data:`IK_CHECK_SAMPLE` readings are checked at that many spread
+        evenly over the batch (every trial of a Monte Carlo chunk is among them when it has at
+        most that many trials).
+
         Raises
         ------
         PluginError
             Naming the branch, the leg (when known), how far off and the first pose.
         """
-        f = self._constraint(poses, q, phi)
         phi = np.asarray(phi, float)
+        if q.size > IK_CHECK_SAMPLE:
+            lead = q.shape
+            idx = np.unravel_index(np.arange(IK_CHECK_SAMPLE) * (q.size // IK_CHECK_SAMPLE), lead)
+            if phi.ndim == 1:
+                phi = np.broadcast_to(phi, (idx[0].size, phi.size))
+            elif phi.ndim == poses.ndim - 1:  # one vector per leading index
+                phi = phi[idx[:-1]]
+            else:
+                phi = np.broadcast_to(phi, (*lead, phi.shape[-1]))[idx]
+            poses = np.broadcast_to(poses, (*lead, poses.shape[-1]))[idx]
+            q, ok = q[idx], np.broadcast_to(ok, lead)[idx]
+        f = self._constraint(poses, q, phi)
         pm = np.abs(phi).max(axis=-1)
         if phi.ndim == poses.ndim - 1:  # one vector per leading index (as in _args)
             pm = pm[..., None]
@@ -390,13 +414,13 @@ class KinematicModel:
             bad = doubt & ~(np.abs(f) <= IK_CHECK_TOLERANCE * (1.0 + np.abs(q)) * np.abs(d.f_q))
         if not bad.any():
             return
-        idx = np.unravel_index(int(np.argmax(bad)), bad.shape)
+        first = np.unravel_index(int(np.argmax(bad)), bad.shape)
         who = f"leg {self.legs[int(np.ravel(leg)[0])]!r}" if leg is not None and np.size(leg) else "a leg"
         raise PluginError(
             f"{self.name}: the closed-form inverse kinematics {branch!r} of {who} does not satisfy the leg's constraint "
             f"at {int(bad.sum())} pose(s) (the reading error |f / f_q| it implies is up to "
             f"{float(np.nanmax(np.abs(np.where(bad, f / d.f_q, 0.0)))):.3g}, tolerance {IK_CHECK_TOLERANCE:g} (1 + |q|); "
-            f"first pose {dict(zip(self.pose_names, poses[idx].tolist()))}, SI units): the "
+            f"first pose {dict(zip(self.pose_names, poses[first].tolist()))}, SI units): the "
             "branch's formula is wrong for these parameters (for instance a sign of a parameter that is zero, such as "
             "a base joint on the axis the branch is named by); give each leg its branch (LegData.modes)"
         )

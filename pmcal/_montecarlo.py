@@ -513,8 +513,12 @@ def _bounds(study: dict) -> dict[str, dict]:
 
 
 def _prepare(model: KinematicModel, *, seed, strategies, poses_per_leg, noise, real, real_sigma, weighted, pooled,
-             criterion, margin, method, evaluate, n_grid, n_candidates, setup) -> dict:
-    """Everything a study does once: the protocols, their designs (plans), the grid and the truths."""
+             criterion, margin, method, evaluate, n_grid, n_candidates, setup, held_out: bool = True) -> dict:
+    """Everything a study does once: the protocols, their designs (plans), the grid and the truths.
+
+    ``held_out=False`` leaves the held-out accuracy out (the Monte Carlo benchmark: its baseline
+    does not compute it).
+    """
     noise = noise or model.spec.noise
     protocols: dict[str, CalibrationProtocol] = {}
     for s in strategies:
@@ -526,7 +530,7 @@ def _prepare(model: KinematicModel, *, seed, strategies, poses_per_leg, noise, r
     grid = proto.workspace.grid(n_grid) if evaluate else None
     cfg = {"seed": seed, "noise": noise, "real_sigma": real_sigma, "real": real or model.default_real or model.nominal,
            "held_out": None}
-    if evaluate and not all(p.coupled for p in protocols.values()):  # fresh poses, never used to identify
+    if held_out and evaluate and not all(p.coupled for p in protocols.values()):  # fresh poses, never used to identify
         cfg["held_out"] = proto.workspace.sample(HELD_OUT_POSES, np.random.default_rng(_stream(seed, 9)))
     cfg["truth"] = {} if real_sigma else _truths(model, {k: p for k, p in protocols.items() if not p.coupled}, plans, cfg)
     settings = {"poses_per_leg": poses_per_leg, "weighted": bool(weighted), "pooled": bool(pooled),

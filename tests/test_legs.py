@@ -230,3 +230,32 @@ def test_old_style_leg_data_and_specs_keep_working():
     assert spec.legs[0].joint_limits is None and spec.family is None and spec.workspace_bounds is None
     model = pmcal.build_model(dataclasses.replace(spec, name="2rpr-old", noise=NoiseModel(1e-5, 1e-5)))
     assert np.all(np.isinf(model.joint_limits)) and model.within_limits(np.array([[1e9, -1e9]])).all()
+
+
+
+def test_a_wrong_closed_form_ik_formula_is_refused_at_the_first_use():
+    """The paper's 5R whose counter-clockwise IK formula is off by 0.1 rad (a plugin author's slip)."""
+    from pmcal_plugins.planar5r import make_spec
+
+    spec = make_spec()
+    branches = tuple(dataclasses.replace(b, solution=b.solution + 0.1) if b.name == "elbow counter-clockwise" else b
+                     for b in spec.leg.ik_branches)
+    with pytest.raises(pmcal.PluginError, match=r"closed-form inverse kinematics 'elbow counter-clockwise' of leg '1' "
+                                                r"does not satisfy the leg's constraint"):
+        pmcal.build_model(dataclasses.replace(spec, leg=dataclasses.replace(spec.leg, ik_branches=branches))).workspace()
+
+
+@pytest.mark.parametrize("n", [5, 5000])
+def test_a_wrong_closed_form_ik_is_refused_in_small_calls_and_large_batches(n, monkeypatch):
+    """Small calls are checked row by row, large batches at IK_CHECK_SAMPLE rows spread over them."""
+    from pmcal._model import IK_CHECK_SAMPLE
+
+    model = pmcal.build_model("planar-5r")
+    poses = model.workspace().sample(n, np.random.default_rng(0))
+    assert np.isfinite(model.inverse(poses, model.nominal)).all()  # the plugin's formulas pass
+    right = model.compiled.ik["elbow clockwise"]
+    monkeypatch.setitem(model.compiled.ik, "elbow clockwise", lambda *a: right(*a) + 0.1)
+    assert (n <= IK_CHECK_SAMPLE) == (n == 5)
+    with pytest.raises(pmcal.PluginError, match=r"closed-form inverse kinematics 'elbow clockwise' of leg '2' "
+                                                r"does not satisfy the leg's constraint"):
+        model.inverse(poses, model.nominal)
