@@ -7,7 +7,8 @@ time (user + system, from ``resource.getrusage(RUSAGE_CHILDREN)``), so the machi
 matters little. ``ratio = floor / cost``: above 1 the command is cheaper than the floor, below 1
 it costs ``1 / ratio`` floors. The children use a throw-away cache folder: "cold" entries run
 with ``PMCAL_NO_CACHE=1`` (kernels lambdified, workspace searched), "cached" ones after one warm-up
-run has filled the folder.
+run has filled the folder. They may write bytecode (``PYTHONDONTWRITEBYTECODE`` is unset for
+them), as an installed package has it, so compiling pmcal's sources is not counted.
 
 :func:`bench_executors` times ``monte_carlo`` on the serial, process-pool and Dask executors at
 a small and a large trial count, derives each one's start-up and cost per trial and reports the
@@ -54,6 +55,9 @@ def bench_startup(quick: bool = False) -> list[dict]:
     folder = tempfile.mkdtemp(prefix="pmcal-bench-cache-")
     cached = {**os.environ, "PMCAL_CACHE_DIR": folder}
     cached.pop("PMCAL_NO_CACHE", None)
+    # the children may write bytecode, as an installed package has it (pip compiles it at install): with
+    # PYTHONDONTWRITEBYTECODE set, a source checkout would otherwise compile pmcal's modules in every run
+    cached.pop("PYTHONDONTWRITEBYTECODE", None)
     cold = {**cached, "PMCAL_NO_CACHE": "1"}
     build = "import pmcal\npmcal.build_model('planar-5r')"
     info = [py, "-m", "pmcal", "info", "planar-5r"]
