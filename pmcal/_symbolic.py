@@ -147,10 +147,24 @@ _NAMESPACE: dict | None = None
 
 
 def _namespace() -> dict:
-    """The globals lambdify gives its numpy functions (taken from a trivial lambdify, copied)."""
+    """The globals lambdify gives its numpy functions, copied: numpy's names and sympy's translations.
+
+    Built from numpy's loaded attributes rather than by a trivial ``lambdify`` (whose ``from
+    numpy import *`` imports numpy's lazy submodules, about 0.1 s of every start-up); the
+    generated kernels call numpy ufuncs only (:func:`check_generated`).
+    """
     global _NAMESPACE
     if _NAMESPACE is None:
-        _NAMESPACE = dict(sympy.lambdify([], 0, modules="numpy").__globals__)
+        import builtins
+
+        from sympy.utilities.lambdify import NUMPY_DEFAULT, NUMPY_TRANSLATIONS
+
+        loaded = vars(np)
+        ns: dict = {k: v for k, v in loaded.items() if not k.startswith("_")}
+        ns.update(NUMPY_DEFAULT)
+        ns.update({sym: loaded[name] for sym, name in NUMPY_TRANSLATIONS.items() if name in loaded})
+        ns.update({"Abs": abs, "builtins": builtins, "range": range, "numpy": np})
+        _NAMESPACE = ns
     return dict(_NAMESPACE)
 
 
