@@ -403,7 +403,8 @@ class JointSpaceProblem:
             e[..., i] = self.joints[..., i] - q
             C[..., i, :] = Ci
             G[..., i, :] = Gi
-            reached[..., i] = ok & np.isfinite(Ci).all(axis=-1) & np.isfinite(Gi).all(axis=-1)
+            # finite Jacobian rows (a NaN or inf entry makes the row sums non-finite; matmul is the fast reduction)
+            reached[..., i] = ok & np.isfinite(Ci @ np.ones(Ci.shape[-1]) + Gi @ np.ones(Gi.shape[-1]))
         if not noise:
             return e, C, None, reached
         S = self.sq**2 * np.eye(L) + np.einsum("tnim,m,tnjm->tnij", G, self.sp**2, G)
