@@ -260,7 +260,7 @@ class LevenbergMarquardt(Estimator):
             rejected_small = active & small & ~accept & np.isfinite(cost2)
             stalled = np.zeros(T, bool)
             if rejected_small.any():
-                stalled = rejected_small & ~self._at_minimum(lin, cost, R=lin.b.shape[1])
+                stalled = rejected_small & ~self._at_minimum(lin, cost)
             done = active & small & (accept | (rejected_small & ~stalled))
             done |= active & (np.where(accept, cost2, cost) <= 0.0)
             cost = np.where(accept, cost2, cost)
@@ -292,8 +292,9 @@ class LevenbergMarquardt(Estimator):
     #: removing nearly all of the cost (0.995 with swapped readings).
     minimum_gain: ClassVar[float] = 1e-3
 
-    def _at_minimum(self, lin, cost: np.ndarray, R: int) -> np.ndarray:
+    def _at_minimum(self, lin, cost: np.ndarray) -> np.ndarray:
         """Per problem: nothing left to gain (the Gauss-Newton step's predicted reduction is nil)."""
+        R = lin.b.shape[1]
         gn = lin.step(None)
         gn[~np.isfinite(gn)] = 0.0
         with np.errstate(all="ignore"):

@@ -332,8 +332,10 @@ def _trial_truth(model: KinematicModel, plans: dict[str, Plan], cfg: dict, t: in
 
 @small_problems
 def _chunk(model: KinematicModel, protocols: dict[str, CalibrationProtocol], plans: dict[str, Plan], chunk: range,
-           cfg: dict, grid) -> dict[str, tuple]:
+           cfg: dict, grid) -> tuple[dict[str, tuple], dict[str, int]]:
     """Several trials of every strategy in one task, identified together.
+
+    Returns each strategy's arrays by name, and the chunk's redraw counts (:func:`_redraws`).
 
     Each strategy's identification problems are solved for all the chunk's trials at once by
     :meth:`CalibrationProtocol.identify_batch` (the estimator's batched path), and the workspace
@@ -345,7 +347,7 @@ def _chunk(model: KinematicModel, protocols: dict[str, CalibrationProtocol], pla
     truths = [_trial_truth(model, plans, cfg, t) if cfg["real_sigma"] else cfg["real"] for t in trials]
     T = len(trials)
     held = _held_out_measurements(model, trials, truths, cfg)
-    out: dict[str, Any] = {}
+    out: dict[str, tuple] = {}
     for name, proto in protocols.items():
         if proto.coupled:
             out[name] = (*_setup_chunk(model, proto, plans[name], trials, truths, cfg, grid), np.empty(0))
@@ -365,8 +367,7 @@ def _chunk(model: KinematicModel, protocols: dict[str, CalibrationProtocol], pla
         real = np.stack([tr.array for tr in truths]) if cfg["real_sigma"] else truths[0].array
         held_rms = np.empty(0) if held is None else held_out_rms(model, est, *held)
         out[name] = (est - real, std, crb[0], ok, rms, rot, np.empty((T, 0)), np.empty((T, 0)), np.empty(0), held_rms)
-    out["counts"] = dict(cfg["counts"])
-    return out
+    return out, dict(cfg["counts"])
 
 
 def _held_out_measurements(model: KinematicModel, trials: list[int], truths: list[ParameterSet],
@@ -416,7 +417,7 @@ def _setup_chunk(model: KinematicModel, proto: CalibrationProtocol, plan: Plan, 
     return (est - real, std, crb[0], ok, rms, rot, sh_est - real_shared, sh_std, sh_crb[0])
 
 
-def _redraws(model: KinematicModel, study: dict, parts: list[dict]) -> dict[str, int]:
+def _redraws(model: KinematicModel, study: dict, counts: list[dict[str, int]]) -> dict[str, int]:
     """What the study skipped or redrew so that one bad pose does not abort it (``settings`` keys).
 
     ``skipped_poses``: designed poses the (fixed) real mechanism does not reach in the assembly
@@ -426,8 +427,8 @@ def _redraws(model: KinematicModel, study: dict, parts: list[dict]) -> dict[str,
     """
     truth = study["cfg"].get("truth") or {}
     return {"skipped_poses": int(sum(int((~ok).sum()) for _, _, ok in truth.values())),
-            "redrawn_measurements": int(sum(p.get("counts", {}).get("redrawn", 0) for p in parts)),
-            "redrawn_real": int(sum(p.get("counts", {}).get("redrawn_real", 0) for p in parts))}
+            "redrawn_measurements": int(sum(c.get("redrawn", 0) for c in counts)),
+            "redrawn_real": int(sum(c.get("redrawn_real", 0) for c in counts))}
 
 
 def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
@@ -554,9 +555,12 @@ def _run_trials(model: KinematicModel, study: dict, trials: int, *, executor=Non
     chunks = [range(a, min(a + size, trials)) for a in range(0, trials, size)]
     bar = Progress(trials, "monte carlo", enabled=progress)
     futures = [executor.submit(_chunk, model, protocols, plans, c, cfg, grid) for c in chunks]
-    parts: list[dict] = []
+    parts: list[dict[str, tuple]] = []
+    counts: list[dict[str, int]] = []
     for c, fut in zip(chunks, futures):  # gathered in trial order whatever finishes first
-        parts.append(fut.result())
+        part, count = fut.result()
+        parts.append(part)
+        counts.append(count)
         bar.update(len(c))
     bar.close()
     out = {}
@@ -569,7 +573,7 @@ def _run_trials(model: KinematicModel, study: dict, trials: int, *, executor=Non
                                     parts[0][s][8], protocols[s].shared.names,
                                     np.concatenate([p[s][9] for p in parts]))
     proto = next(reversed(protocols.values()))
-    settings = {**study["settings"], "chunk_size": size, **_redraws(model, study, parts)}
+    settings = {**study["settings"], "chunk_size": size, **_redraws(model, study, counts)}
     held = tuple(h for p in protocols.values() if p.gauge is not None for h in p.gauge.held if "." in h
                  and h.split(".", 1)[0] in model.legs)
     settings["setup"] = proto.setup.describe()

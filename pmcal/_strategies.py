@@ -344,12 +344,33 @@ class PooledDivideAndConquer(DivideAndConquer):
         return measurements.rows_for(k, pooled=True)
 
 
-def _every_leg_every_row(model: KinematicModel, measurements: Measurements) -> list[Subproblem]:
-    """The one identification problem of the strategies that identify every leg at once from every row."""
-    return [Subproblem("all", tuple(range(model.n_legs)), np.arange(len(measurements)))]
+class _OneProblem:
+    """Mixin of the strategies that identify every leg at once from every row: one problem, ``all``."""
+
+    #: Which readings a row uses (:class:`Subproblem` ``reads``).
+    reads: ClassVar[str] = "all"
+
+    def subproblem_names(self, model: KinematicModel) -> list[str]:
+        """One problem: ``all``.
+
+        Returns
+        -------
+        list of str
+        """
+        return ["all"]
+
+    def subproblems(self, model: KinematicModel, measurements: Measurements) -> list[Subproblem]:
+        """Every leg, every row.
+
+        Returns
+        -------
+        list of Subproblem
+            One problem: every leg, every row.
+        """
+        return [Subproblem("all", tuple(range(model.n_legs)), np.arange(len(measurements)), self.reads)]
 
 
-class JointDivideAndConquer(PooledDivideAndConquer):
+class JointDivideAndConquer(_OneProblem, PooledDivideAndConquer):
     """Per-leg designs, every encoder read, and every leg identified at once (the joint estimator).
 
     The poses are designed leg by leg as in divide and conquer, and every encoder is read at
@@ -369,31 +390,12 @@ class JointDivideAndConquer(PooledDivideAndConquer):
     coupled_variant = "pooled-coupled-divide-and-conquer"
     rows_text = "every row"
 
-    def subproblem_names(self, model: KinematicModel) -> list[str]:
-        """One problem: ``all``.
-
-        Returns
-        -------
-        list of str
-        """
-        return ["all"]
-
-    def subproblems(self, model: KinematicModel, measurements: Measurements) -> list[Subproblem]:
-        """Every leg, every row.
-
-        Returns
-        -------
-        list of Subproblem
-            One problem: every leg, every row.
-        """
-        return _every_leg_every_row(model, measurements)
-
     def check_rows(self, model: KinematicModel, measurements: Measurements) -> None:
         """Every leg needs as many rows as free parameters (it reads every row)."""
         Strategy.check_rows(self, model, measurements)
 
 
-class Traditional(Strategy):
+class Traditional(_OneProblem, Strategy):
     """The traditional method: common poses for the stacked matrix, every leg identified at once."""
 
     name = "traditional"
@@ -418,18 +420,8 @@ class Traditional(Strategy):
         legs = tuple(range(model.n_legs))
         return [DesignTask("all", legs, int(poses_per_leg) * model.n_legs, COMMON, _COMMON_KEY)]
 
-    def subproblems(self, model: KinematicModel, measurements: Measurements) -> list[Subproblem]:
-        """Every leg, every row.
 
-        Returns
-        -------
-        list of Subproblem
-            One problem: every leg, every row.
-        """
-        return _every_leg_every_row(model, measurements)
-
-
-class CoupledDivideAndConquer(DivideAndConquer):
+class CoupledDivideAndConquer(_OneProblem, DivideAndConquer):
     """Divide and conquer with parameters shared by the legs: per-leg designs, one coupled solve.
 
     With a sensor frame, target offsets or leg parameters declared shared, no leg can be
@@ -453,14 +445,6 @@ class CoupledDivideAndConquer(DivideAndConquer):
     def inputs(self, model: KinematicModel, subproblem: str) -> list[str]:
         """Every leg's measurements."""
         return list(model.legs)
-
-    def subproblem_names(self, model: KinematicModel) -> list[str]:
-        """One problem: ``all``."""
-        return ["all"]
-
-    def subproblems(self, model: KinematicModel, measurements: Measurements) -> list[Subproblem]:
-        """Every leg and every row, in one problem."""
-        return [Subproblem("all", tuple(range(model.n_legs)), np.arange(len(measurements)), self.reads)]
 
 
 class PooledCoupledDivideAndConquer(CoupledDivideAndConquer):
