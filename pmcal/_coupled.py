@@ -39,6 +39,7 @@ import numpy as np
 from . import _covariance
 from ._frames import MeasurementModel, measurement_model, pose_convention
 from ._linearization import Linearization
+from ._model import _finite_rows
 from ._setup import MeasurementSetup, SharedParameters, shared_parameters
 from ._types import NoiseModel
 from .exceptions import DataError
@@ -184,7 +185,7 @@ class CoupledProblem:
         q, ok = self.model._inverse_leg(r[rows], phi, None, leg)
         C, G = self.model._jacobians(r[rows], q, phi)
         e = (self.joints[rows, leg] - q) / self.sigma_q
-        return e, C / self.sigma_q, G / self.sigma_q, ok & np.isfinite(C).all(axis=-1) & np.isfinite(G).all(axis=-1)
+        return e, C / self.sigma_q, G / self.sigma_q, ok & _finite_rows(C) & _finite_rows(G)
 
     def linearize(self, z: np.ndarray, weighted: bool = True) -> CoupledLinearization:
         """The linearisation at ``z`` (always weighted: the residuals mix sensor and encoder units)."""

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["information", "inverse_spd", "cramer_rao", "sandwich", "estimator_covariance", "embed", "correlation"]
+__all__ = ["whiten", "information", "inverse_spd", "cramer_rao", "sandwich", "estimator_covariance", "embed", "correlation"]
 
 
 def inverse_spd(M: np.ndarray) -> np.ndarray:
@@ -41,12 +41,42 @@ def inverse_spd(M: np.ndarray) -> np.ndarray:
     return 0.5 * (inv + np.swapaxes(inv, -1, -2))
 
 
+def whiten(S: np.ndarray, *arrays: np.ndarray) -> list[np.ndarray]:
+    """``Lc^-1 a`` for each array (per-pose vectors ``(..., L)`` or matrices ``(..., L, p)``).
+
+    ``Lc`` is the Cholesky factor of each pose's noise covariance ``S (..., L, L)`` (a division by
+    the standard deviation when ``L = 1``).
+    """
+    vector = [a.ndim == S.ndim - 1 for a in arrays]
+    if S.shape[-1] == 1:
+        w = 1.0 / np.sqrt(S[..., 0, 0])
+        return [a * (w[..., None] if v else w[..., None, None]) for a, v in zip(arrays, vector)]
+    Lc = np.linalg.cholesky(S)
+    return [_forward_substitution(Lc, a[..., None])[..., 0] if v else _forward_substitution(Lc, a)
+            for a, v in zip(arrays, vector)]
+
+
+def _forward_substitution(Lc: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """``Lc^-1 a`` for lower-triangular stacks ``Lc (..., L, L)``, ``a (..., L, p)``: row by row over the whole stack.
+
+    ``L`` is a pose's number of residuals (a handful), so ``L`` vectorized steps beat ``np.linalg.solve``
+    on millions of tiny systems.
+    """
+    x = np.empty(np.broadcast_shapes(Lc.shape[:-1], a.shape[:-1]) + a.shape[-1:])
+    with np.errstate(all="ignore"):
+        for i in range(Lc.shape[-1]):
+            row = a[..., i, :]
+            if i:
+                row = row - np.einsum("...j,...jp->...p", Lc[..., i, :i], x[..., :i, :])
+            x[..., i, :] = row / Lc[..., i, i, None]
+    return x
+
+
 def information(A: np.ndarray, S: np.ndarray | None = None) -> np.ndarray:
     """``sum_j A_j^T S_j^-1 A_j`` (``S = I`` when omitted: the unweighted normal matrix)."""
     if S is None:
         return _gram(A, A)
-    L = np.linalg.cholesky(S)
-    white = np.linalg.solve(L, A)  # L^-1 A_j
+    white = whiten(S, A)[0]  # L^-1 A_j
     return _gram(white, white)
 
 

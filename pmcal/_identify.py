@@ -23,8 +23,8 @@ import numpy as np
 
 from . import _covariance
 from ._estimators import Estimator, EstimatorFit, get_estimator
-from ._linearization import DenseLinearization
-from ._model import IK_RECHECK, KinematicModel
+from ._linearization import BlockDiagonalLinearization, DenseLinearization, Linearization
+from ._model import IK_RECHECK, KinematicModel, _finite_rows
 from ._threads import small_problems
 from ._types import NoiseModel
 from .exceptions import ConvergenceError, DataError, IdentifiabilityError, NotFittedError, UnreachablePoseError
@@ -343,17 +343,16 @@ class JointSpaceProblem:
         self.sp, self.sq = _noise_vectors(model, noise)
         self.noiseless = self.sq == 0 and not np.any(self.sp)
         self.names = tuple(f"{model.legs[k]}.{model.parameter_names[j]}" for k in self.legs for j in self.free)
-        self._ik_checked: np.ndarray | None = None  # the parameters the closed-form IK was last checked at
+        # the parameters each data set's closed-form IK was last checked at (NaN: not yet), shared by the
+        # problem's subsets and single data sets (``_rows``: their data sets in this problem's)
+        self._ik_checked = np.full((self.n_trials, L, n), np.nan)
+        self._rows = np.arange(self.n_trials)
 
     def take(self, t: int) -> JointSpaceProblem:
         """The problem of data set ``t`` alone (a batch of one)."""
         if self.n_trials == 1:
             return self
-        other = object.__new__(JointSpaceProblem)
-        other.__dict__.update(self.__dict__)
-        other.poses, other.joints, other.x0 = self.poses[t : t + 1], self.joints[t : t + 1], self.x0[t : t + 1]
-        other.n_trials = 1
-        return other
+        return self.subset(np.array([t]))
 
     def subset(self, trials: np.ndarray) -> JointSpaceProblem:
         """The problem of the data sets ``trials`` (indices), in that order (estimators drop finished ones)."""
@@ -361,6 +360,7 @@ class JointSpaceProblem:
         other.__dict__.update(self.__dict__)
         other.poses, other.joints, other.x0 = self.poses[trials], self.joints[trials], self.x0[trials]
         other.n_trials = len(trials)
+        other._rows = self._rows[trials]
         return other
 
     @property
@@ -388,23 +388,20 @@ class JointSpaceProblem:
         x = self.full(z)
         # the closed-form IK is checked against the constraint at the start and whenever the parameters have
         # moved by more than IK_RECHECK since (an iteration's small steps do not change which formula holds)
-        last = self._ik_checked
-        check = (last is None or last.shape != x.shape
-                 or bool(np.any(np.abs(x - last) > IK_RECHECK * (1.0 + np.abs(last)))))
+        last = self._ik_checked[self._rows]
+        check = not bool(np.all(np.abs(x - last) <= IK_RECHECK * (1.0 + np.abs(last))))  # NaN: never checked
         if check:
-            self._ik_checked = x.copy()
+            self._ik_checked[self._rows] = x
+        n = self.model.n_params
         e = np.empty((T, N, L))
-        C = np.empty((T, N, L, self.model.n_params))
-        G = np.empty((T, N, L, self.model.n_pose))
+        CG = np.empty((T, N, L, n + self.model.n_pose))  # C and G side by side, filled by the kernels
         reached = np.empty((T, N, L), bool)
         for i in range(L):
-            q, ok = self.model._inverse_leg(self.poses, x[:, i], None, self.legs[i], check=check)
-            Ci, Gi = self.model._jacobians(self.poses, q, x[:, i])
-            e[..., i] = self.joints[..., i] - q
-            C[..., i, :] = Ci
-            G[..., i, :] = Gi
-            # finite Jacobian rows (a NaN or inf entry makes the row sums non-finite; matmul is the fast reduction)
-            reached[..., i] = ok & np.isfinite(Ci @ np.ones(Ci.shape[-1]) + Gi @ np.ones(Gi.shape[-1]))
+            q, reached[..., i] = self.model._inverse_leg(self.poses, x[:, i], None, self.legs[i], check=check)
+            self.model._jacobians(self.poses, q, x[:, i], out=CG[..., i, :])
+            np.subtract(self.joints[..., i], q, out=e[..., i])
+        reached &= _finite_rows(CG)  # finite Jacobian rows
+        C, G = CG[..., :n], CG[..., n:]
         if not noise:
             return e, C, None, reached
         S = self.sq**2 * np.eye(L) + np.einsum("tnim,m,tnjm->tnij", G, self.sp**2, G)
@@ -412,7 +409,7 @@ class JointSpaceProblem:
 
     def stacked(self, C: np.ndarray) -> np.ndarray:
         """Block-diagonal stacking of the free columns: ``(T, N, L, n) -> (T, N, L, L * n_free)``."""
-        C = C[..., self.free]
+        C = C[..., self.free] if self.free.size < C.shape[-1] else C
         T, N, L, nf = C.shape
         if L == 1:
             return C
@@ -423,21 +420,17 @@ class JointSpaceProblem:
 
     @staticmethod
     def whiten(S: np.ndarray, *arrays: np.ndarray) -> list[np.ndarray]:
-        """``Lc^-1 a`` for each array (per-pose vectors ``(..., L)`` or matrices ``(..., L, p)``).
+        """``Lc^-1 a`` for each array (:func:`pmcal._covariance.whiten`)."""
+        return _covariance.whiten(S, *arrays)
 
-        ``Lc`` is the Cholesky factor of each pose's noise covariance ``S (..., L, L)``.
-        """
-        vector = [a.ndim == S.ndim - 1 for a in arrays]
-        if S.shape[-1] == 1:
-            w = 1.0 / np.sqrt(S[..., 0, 0])
-            return [a * (w[..., None] if v else w[..., None, None]) for a, v in zip(arrays, vector)]
-        Lc = np.linalg.cholesky(S)
-        return [np.linalg.solve(Lc, a[..., None])[..., 0] if v else np.linalg.solve(Lc, a) for a, v in zip(arrays, vector)]
-
-    def linearize(self, z: np.ndarray, weighted: bool) -> DenseLinearization:
+    def linearize(self, z: np.ndarray, weighted: bool) -> Linearization:
         """The residuals ``b (T, N L)`` and Jacobian ``A (T, N L, p)`` for an estimator (:mod:`pmcal._estimators`)."""
         e, C, S, reached = self.evaluate(z, noise=weighted)
         valid = reached.all(axis=(1, 2))
+        if not weighted and len(self.legs) > 1:  # no unknown or residual common to two legs: leg by leg
+            if not valid.all():
+                e, C = np.where(valid[:, None, None], e, 0.0), np.where(valid[:, None, None, None], C, 0.0)
+            return BlockDiagonalLinearization(e, C[..., self.free] if self.free.size < C.shape[-1] else C, valid)
         A = self.stacked(C)
         if weighted:
             e, A = self.whiten(np.where(valid[:, None, None, None], S, np.eye(S.shape[-1])), e, A)

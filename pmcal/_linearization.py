@@ -9,7 +9,10 @@ sign convention ``b(z + dz) ~ b(z) - A dz``. Estimators only ask it for
 * :meth:`Linearization.model_cost`: ``0.5 ||b - A dz||^2``, the cost the linear model predicts;
 * :meth:`Linearization.merge`: the trials of another linearisation where a mask is true.
 
-:class:`DenseLinearization` stores ``A`` and solves by QR. Problems with structure (nuisance
+:class:`DenseLinearization` stores ``A`` and solves by QR; :class:`BlockDiagonalLinearization`
+stores the blocks of a block-diagonal ``A`` (legs identified together by ordinary least squares:
+no unknown is common to two legs, no residual depends on two legs' unknowns) and solves each
+block on its own, the same step at a fraction of the cost. Problems with structure (nuisance
 unknowns per measured pose, parameters shared by every leg) supply their own linearisation that
 eliminates the structured blocks by Schur complements (:mod:`pmcal._coupled`), so an estimator
 never forms a matrix whose size grows with the square of the number of legs or poses.
@@ -21,7 +24,7 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
-__all__ = ["Linearization", "DenseLinearization", "lstsq", "back_substitution"]
+__all__ = ["Linearization", "DenseLinearization", "BlockDiagonalLinearization", "lstsq", "back_substitution"]
 
 
 def lstsq(A: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -134,3 +137,69 @@ class DenseLinearization(Linearization):
     def jacobian(self) -> np.ndarray:
         """``A``."""
         return self.A
+
+
+class BlockDiagonalLinearization(Linearization):
+    """A linearisation whose Jacobian is block diagonal: ``L`` independent blocks at each of ``N`` rows.
+
+    Residual ``b[:, n * L + l]`` is block ``l``'s at row ``n``; it depends only on the unknowns
+    ``l * p : (l + 1) * p``, through ``C[:, n, l]``. The (damped) step, the model cost and
+    Marquardt's scaling separate by block, so each block is solved by QR on its own (cost
+    ``L N p^2`` instead of ``L^3 N p^2`` for the dense stack; the same step to rounding).
+
+    Parameters
+    ----------
+    e : ndarray, shape (T, N, L)
+        Residuals.
+    C : ndarray, shape (T, N, L, p)
+        Each block's Jacobian.
+    valid : ndarray of bool, shape (T,)
+    """
+
+    def __init__(self, e: np.ndarray, C: np.ndarray, valid: np.ndarray):
+        T, N, L, p = C.shape
+        blocks = DenseLinearization(np.swapaxes(e, 1, 2).reshape(T * L, N), np.swapaxes(C, 1, 2).reshape(T * L, N, p),
+                                    np.repeat(valid, L))
+        self._set(e.reshape(T, N * L), blocks, valid, L)
+
+    def _set(self, b: np.ndarray, blocks: DenseLinearization, valid: np.ndarray, L: int) -> None:
+        self.b, self.valid, self._blocks, self._L = b, valid, blocks, L
+
+    def _like(self, b: np.ndarray, blocks: DenseLinearization, valid: np.ndarray) -> BlockDiagonalLinearization:
+        out = object.__new__(BlockDiagonalLinearization)
+        out._set(b, blocks, valid, self._L)
+        return out
+
+    def step(self, damping: np.ndarray | None = None) -> np.ndarray:
+        """Each block's (damped) least-squares step by QR, blocks side by side ``(T, L p)``."""
+        T = self.b.shape[0]
+        return self._blocks.step(None if damping is None else np.repeat(damping, self._L)).reshape(T, -1)
+
+    def model_cost(self, step: np.ndarray) -> np.ndarray:
+        """``0.5 ||b - A step||^2``, summed over the blocks."""
+        T = self.b.shape[0]
+        return self._blocks.model_cost(step.reshape(T * self._L, -1)).reshape(T, self._L).sum(axis=1)
+
+    def merge(self, other: Linearization, take: np.ndarray) -> BlockDiagonalLinearization:
+        """Trial by trial, ``other`` where ``take`` is true."""
+        assert isinstance(other, BlockDiagonalLinearization)
+        return self._like(np.where(take[:, None], other.b, self.b),
+                          self._blocks.merge(other._blocks, np.repeat(take, self._L)),
+                          np.where(take, other.valid, self.valid))
+
+    def take(self, trials: np.ndarray) -> BlockDiagonalLinearization:
+        """Those trials' residuals and blocks."""
+        trials = np.asarray(trials, int)
+        rows = (trials[:, None] * self._L + np.arange(self._L)).ravel()
+        return self._like(self.b[trials], self._blocks.take(rows), self.valid[trials])
+
+    def jacobian(self) -> np.ndarray:
+        """The dense block-diagonal ``A (T, N L, L p)``."""
+        L = self._L
+        TL, N, p = self._blocks.A.shape
+        T = TL // L
+        C = self._blocks.A.reshape(T, L, N, p)
+        A = np.zeros((T, N, L, L * p))
+        for i in range(L):
+            A[:, :, i, i * p : (i + 1) * p] = C[:, i]
+        return A.reshape(T, N * L, L * p)

@@ -40,6 +40,21 @@ class LegDerivatives:
     f_r: np.ndarray
 
 
+def _finite_rows(a: np.ndarray) -> np.ndarray:
+    """Rows of ``a (..., k)`` whose entries are all finite (a NaN or inf makes the row sum non-finite; matmul is the fast reduction)."""
+    a = np.asarray(a, float)
+    if a.shape[-1] == 0:
+        return np.ones(a.shape[:-1], bool)
+    return np.isfinite(a.reshape(-1, a.shape[-1]) @ np.ones(a.shape[-1])).reshape(a.shape[:-1])
+
+
+def _as_float_array(value, shape: tuple[int, ...]) -> np.ndarray:
+    """A kernel's output as a new float array of ``shape`` (itself when it already is one, owning its data)."""
+    if isinstance(value, np.ndarray) and value.shape == shape and value.dtype == np.float64 and value.base is None:
+        return value
+    return np.broadcast_to(value, shape).astype(float)
+
+
 def _as_poses(poses, m: int, names=None) -> np.ndarray:
     arr = np.asarray(poses, dtype=float)
     if arr.ndim == 1:
@@ -365,9 +380,10 @@ class KinematicModel:
         shape = poses.shape[:-1]
         with np.errstate(all="ignore"):
             if branch in self.compiled.ik:
-                q = np.broadcast_to(self.compiled.ik[branch](*r, *p), shape).astype(float)
+                q = _as_float_array(self.compiled.ik[branch](*r, *p), shape)
                 ok = np.isfinite(q)
-                q = np.where(ok, q, 0.0)
+                if not ok.all():
+                    q = np.where(ok, q, 0.0)
                 if check:
                     self._check_closed_form(poses, q, phi, ok, branch, leg)
                 return q, ok
@@ -537,8 +553,8 @@ class KinematicModel:
         if closed_form and self.spec.forward is not None:
             with np.errstate(all="ignore"):
                 poses = np.asarray(self.spec.forward(q, phis), dtype=float)
-            ok = np.isfinite(poses).all(axis=1)
-            return np.where(ok[:, None], poses, np.nan), ok
+            ok = _finite_rows(poses)
+            return (poses if ok.all() else np.where(ok[:, None], poses, np.nan)), ok
         if seed is None:
             if self.spec.home is None:
                 raise DataError(f"{self.name}: forward kinematics needs a seed pose (the plugin gives no home)")
@@ -701,11 +717,14 @@ class KinematicModel:
         C, G = self._jacobians(poses, q, phi)
         return np.asarray(q, float), C, G
 
-    def _jacobians(self, poses: np.ndarray, q, phi) -> tuple[np.ndarray, np.ndarray]:
-        """``C (..., n_params)`` and ``G (..., m)`` at poses ``(..., m)`` of any leading shape."""
+    def _jacobians(self, poses: np.ndarray, q, phi, out: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``C (..., n_params)`` and ``G (..., m)`` at poses ``(..., m)`` of any leading shape.
+
+        Both are views of one ``(..., n_params + m)`` array (``out`` when given).
+        """
         r, p = self._args(poses, phi)
         with np.errstate(all="ignore"):
-            cg = stack_columns(self.compiled.jacobians(*r, np.asarray(q, float), *p), poses.shape[:-1])
+            cg = stack_columns(self.compiled.jacobians(*r, np.asarray(q, float), *p), poses.shape[:-1], out)
         k = self.n_params
         return cg[..., :k], cg[..., k:]
 

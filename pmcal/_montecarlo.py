@@ -22,6 +22,7 @@ from ._parameters import ParameterSet
 from ._pipeline import COMPARED, CalibrationProtocol, Plan, SerialExecutor, _stream
 from ._progress import Progress
 from ._protocols import Protocol, study_entry
+from ._seeding import stream_seeds
 from ._setup import MeasurementSetup
 from ._simulation import VirtualMechanism, disturbed_parameters
 from ._strategies import Strategy
@@ -30,6 +31,11 @@ from ._types import NoiseModel
 from .exceptions import DataError, PmcalError
 
 __all__ = ["MonteCarloResult", "StrategyStatistics", "monte_carlo"]
+
+#: Trials identified together in one task: long enough arrays that numpy's per-call overhead is
+#: small, short enough that a chunk's arrays stay in cache (5R: 200 trials run 5-10 % faster
+#: per trial than 100 or 1000).
+DEFAULT_CHUNK = 200
 
 
 @dataclass
@@ -247,7 +253,7 @@ def _trial_measurements(model: KinematicModel, name: str, proto: CalibrationProt
     counts = cfg.setdefault("counts", {})
     for task in plan.tasks:
         poses = plan.designs[task.name][0]
-        seeds = [_stream(seed, 6, t, stream, *task.trial_key) for t in trials]
+        seeds = stream_seeds(seed, [[6, t, stream, *task.trial_key] for t in trials])
         if cfg["real_sigma"]:  # every trial's truth reaches every designed pose (_trial_truth)
             tags.append(np.full(poses.shape[0], task.tag))
             draws = [VirtualMechanism(model, tr, noise).measure_arrays(poses, [sd], counts=counts)
@@ -281,7 +287,7 @@ def _setup_measurements(proto: CalibrationProtocol, plan: Plan, trials: list[int
     for task in plan.tasks:
         poses = plan.designs[task.name][0]
         tags = np.full(poses.shape[0], task.tag)
-        seeds = [_stream(cfg["seed"], 6, t, stream, *task.trial_key) for t in trials]
+        seeds = stream_seeds(cfg["seed"], [[6, t, stream, *task.trial_key] for t in trials])
         if len(sims) > 1:
             draws = [sim.measure(poses, tags, sd) for sim, sd in zip(sims, seeds)]
         else:
@@ -376,7 +382,7 @@ def _held_out_measurements(model: KinematicModel, trials: list[int], truths: lis
     fresh = cfg.get("held_out")
     if fresh is None:
         return None
-    seeds = [_stream(cfg["seed"], 10, t) for t in trials]
+    seeds = stream_seeds(cfg["seed"], [[10, t] for t in trials])
     if not cfg["real_sigma"]:
         return VirtualMechanism(model, truths[0], cfg["noise"]).measure_arrays(fresh, seeds)
     draws = [VirtualMechanism(model, tr, cfg["noise"]).measure_arrays(fresh, [sd]) for tr, sd in zip(truths, seeds)]
@@ -469,7 +475,7 @@ def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
         Runs chunks of trials (default: serially, in this process). The numbers do not
         depend on it: trial ``t`` draws from the stream ``(seed, t)``.
     chunk_size : int, optional
-        Trials per task (default 100), identified together; the same on every executor.
+        Trials per task (default :data:`DEFAULT_CHUNK`, 200), identified together; the numbers do not depend on it.
     progress : bool
         Draw a progress bar on standard error.
     setup : MeasurementSetup, optional
@@ -551,7 +557,7 @@ def _run_trials(model: KinematicModel, study: dict, trials: int, *, executor=Non
     evaluate = study["evaluate"]
     # the chunks do not depend on the executor, so every executor computes the same arrays
     executor = executor or SerialExecutor()
-    size = int(chunk_size or 100)
+    size = int(chunk_size or DEFAULT_CHUNK)
     chunks = [range(a, min(a + size, trials)) for a in range(0, trials, size)]
     bar = Progress(trials, "monte carlo", enabled=progress)
     futures = [executor.submit(_chunk, model, protocols, plans, c, cfg, grid) for c in chunks]

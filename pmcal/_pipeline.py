@@ -38,6 +38,7 @@ from ._measurements import COMMON, Measurements, MeasurementSource
 from ._model import KinematicModel
 from ._parameters import ParameterSet
 from ._protocols import Protocol, resolve_protocol
+from ._seeding import stream_seed as _stream
 from ._setup import MeasurementSetup, shared_parameters
 from ._strategies import DesignTask, Strategy, Subproblem, get_strategy
 from ._threads import small_problems
@@ -62,11 +63,6 @@ class SerialExecutor:
         except BaseException as exc:  # handed to the caller through the future
             fut.set_exception(exc)
         return fut
-
-
-def _stream(seed: int, *key: int) -> int:
-    """An independent 63-bit seed for one task, derived from the run's seed."""
-    return int(np.random.SeedSequence([int(seed), *key]).generate_state(2, np.uint64)[0] >> np.uint64(1))
 
 
 def _done(value: Any) -> Future:

@@ -12,6 +12,7 @@ import numpy as np
 from ._measurements import Measurements
 from ._model import KinematicModel
 from ._parameters import ParameterSet
+from ._seeding import seeded_generators
 from ._setup import MeasurementSetup, shared_parameters
 from ._types import NoiseModel
 from .exceptions import DataError
@@ -242,12 +243,18 @@ class VirtualMechanism:
         seeds = list(seeds)
         noisy_r = np.empty((len(seeds), *true.shape))
         noisy_q = np.empty((len(seeds), *q.shape))
-        rngs = []
-        for i, seed in enumerate(seeds):
-            rng = np.random.default_rng(as_seed_sequence(seed))
+        for i, rng in enumerate(seeded_generators(seeds)):  # one generator re-seeded per seed
             noisy_r[i] = true + rng.normal(size=true.shape) * sp
             noisy_q[i] = q + rng.normal(size=q.shape) * sq
-            rngs.append(rng)
+        rngs: dict[int, np.random.Generator] = {}
+
+        def stream(i: int) -> np.random.Generator:  # seed i's generator after its first draws
+            if i not in rngs:
+                rngs[i] = np.random.default_rng(as_seed_sequence(seeds[i]))
+                rngs[i].normal(size=true.shape)
+                rngs[i].normal(size=q.shape)
+            return rngs[i]
+
         if true.size and np.any(sp):
             flat = noisy_r.reshape(-1, self.model.n_pose)
             bad = np.flatnonzero(~self.model.reachable(flat, self.command))
@@ -256,8 +263,8 @@ class VirtualMechanism:
                     break
                 for b in bad:
                     i, j = divmod(int(b), true.shape[0])
-                    noisy_r[i, j] = true[j] + rngs[i].normal(size=true.shape[1]) * sp
-                    noisy_q[i, j] = q[j] + rngs[i].normal(size=q.shape[1]) * sq
+                    noisy_r[i, j] = true[j] + stream(i).normal(size=true.shape[1]) * sp
+                    noisy_q[i, j] = q[j] + stream(i).normal(size=q.shape[1]) * sq
                 self.redrawn += int(bad.size)
                 if counts is not None:
                     counts["redrawn"] = counts.get("redrawn", 0) + int(bad.size)
@@ -285,8 +292,7 @@ class VirtualMechanism:
         y, *_ = self._mm.evaluate(true, sensor, u)
         sigma = measurement_noise(self.model, self.setup, self.noise, self._mm)
         out = []
-        for seed in seeds:
-            rng = np.random.default_rng(as_seed_sequence(seed))
+        for rng in seeded_generators(list(seeds)):
             noisy_y = y + rng.normal(size=y.shape) * sigma
             noisy_q = q + rng.normal(size=q.shape) * float(self.noise.joint)
             if self.setup.measure == "positions":

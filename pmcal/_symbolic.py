@@ -298,9 +298,10 @@ def _load_kernels(key: str) -> dict[str, Callable] | None:
     return out
 
 
-def stack_columns(values, shape: tuple[int, ...]) -> np.ndarray:
-    """Stack lambdified outputs (arrays or scalars broadcastable to ``shape``) along a last axis."""
-    out = np.empty((*shape, len(values)))
+def stack_columns(values, shape: tuple[int, ...], out: np.ndarray | None = None) -> np.ndarray:
+    """Stack lambdified outputs (arrays or scalars broadcastable to ``shape``) along a last axis (into ``out``)."""
+    if out is None:
+        out = np.empty((*shape, len(values)))
     for j, v in enumerate(values):
         out[..., j] = v
     return out
