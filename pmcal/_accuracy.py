@@ -287,12 +287,10 @@ def held_out_rms(model: KinematicModel, estimates: np.ndarray, poses: np.ndarray
     pos = _columns(model, "m")
     out = np.full(estimates.shape[0], np.nan)
     for t in range(estimates.shape[0]):
-        params = ParameterSet(model.legs, model.parameter_names, estimates[t])
-        try:
-            predicted = model.forward(joints[t], params, seed=poses[t])
-        except ConvergenceError:
-            continue
-        out[t] = float(np.sqrt(np.mean(np.sum((predicted[:, pos] - poses[t][:, pos]) ** 2, axis=1))))
+        predicted, ok = model.forward_status(joints[t], estimates[t], seed=poses[t])  # the legs' parameter rows
+        if ok.all():
+            d = predicted[:, pos] - poses[t][:, pos]
+            out[t] = np.sqrt(np.einsum("hm,hm->", d, d) / d.shape[0])
     return out
 
 

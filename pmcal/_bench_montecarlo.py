@@ -10,13 +10,22 @@ stopping on its own), the sandwich covariance and Cramér-Rao bound of the error
 noise, and the workspace RMS on the same grid (calibrated IK, real closed-form FK), batched over
 trials. About 110 lines; :func:`numpy_study` is it.
 
+Where pmcal's generic code gains on the hand-written study (the numbers are the same): the
+traditional problem, both legs by ordinary least squares, has a block-diagonal Jacobian, which
+pmcal solves leg by leg (:class:`pmcal._linearization.BlockDiagonalLinearization`) where the
+study runs one QR of the stacked ``72 x 12`` matrix, as the traditional method is written; the
+trials' noise streams are seeded in one vectorized pass (:mod:`pmcal._seeding`, numpy's own
+numbers) where the study calls ``default_rng`` per trial, about 18 us each; and pmcal works in
+chunks of 200 trials whose arrays stay in cache where the study's 2000-trial arrays do not.
+
 The compiled limit (an estimate by operation count, one core at about 3 GHz): per trial the
 workspace RMS takes 2 strategies x 377 grid points x about 12 transcendental calls (IK of two
 legs, closed-form FK), some 9,000 calls or 50-180 us; Gauss-Newton about 4,300 transcendental
 calls (IK and Jacobians, about five iterations, 36 + 72 residuals) and 150,000 flops of QR,
 70-140 us; noise, seeding and covariances about 20 us. So about 0.15-0.35 ms per trial in C,
-against 0.5-0.8 ms for pmcal and the numpy study on this machine: numpy's evaluation pass on
-long arrays is already near it, the per-iteration work on small matrices is not.
+against 0.32-0.42 ms for pmcal and 0.43-0.55 ms for the numpy study on this machine: the
+evaluation pass on long arrays is already near the limit, the per-iteration work on small
+matrices (numpy's per-call overhead) is what remains.
 """
 
 from __future__ import annotations
@@ -201,7 +210,10 @@ def bench_monte_carlo(quick: bool = False, seed: int = 0) -> dict:
         f"compare adds, which the numpy study does not compute; its designs, made once "
         f"before the trials as monte_carlo makes them, {t_plan:.2f} s apart); hand-written batched numpy study on the same "
         f"designs and noise streams (analytic Jacobian, batched Gauss-Newton, sandwich covariance, same grid) "
-        f"{t_np:.2f} s = {per_np * 1e3:.3f} ms per trial; ratio per trial{slower}; statistics equal to 1e-9: "
+        f"{t_np:.2f} s = {per_np * 1e3:.3f} ms per trial; ratio per trial{slower} (pmcal solves the traditional "
+        f"problem's block-diagonal least squares leg by leg and seeds the trials' streams in one vectorized pass; "
+        f"the study stacks both legs in one QR and calls default_rng per trial, as usually written); "
+        f"statistics equal to 1e-9: "
         f"{diff <= 1e-9} (max relative difference of errors, reported std, CRB and workspace RMS {diff:.1e})"
     )
     return {"name": "Monte Carlo: cost per trial", "baseline": "the same study in batched numpy, fixed designs",

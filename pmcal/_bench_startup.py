@@ -123,12 +123,13 @@ def bench_executors(quick: bool = False) -> dict:
     """
     import numpy as np
 
+    from ._montecarlo import DEFAULT_CHUNK
     from ._registry import build_model
 
     model = build_model("planar-5r")
     model.workspace()
     workers = 2
-    small, large = (2 * workers * 100, 600) if quick else (2 * workers * 100, 2000)
+    small, large = (workers * DEFAULT_CHUNK, 600) if quick else (workers * DEFAULT_CHUNK, 2000)
     kinds = ["serial", "process"] + ([] if quick else ["dask"])
     fits: dict[str, tuple[float, float]] = {}
     results: dict[str, Any] = {}
@@ -147,7 +148,7 @@ def bench_executors(quick: bool = False) -> dict:
         np.array_equal(r.statistics[s].errors, ref.statistics[s].errors) for s in ref.statistics)
         for r in results.values())
     a_s, b_s = fits["serial"]
-    parts = [f"5R monte_carlo, both strategies, workspace RMS, chunks of 100, {workers} workers; start-up from a "
+    parts = [f"5R monte_carlo, both strategies, workspace RMS, chunks of {DEFAULT_CHUNK}, {workers} workers; start-up from a "
              f"{small}-trial study on a fresh executor, cost per trial from a {large}-trial study on the warm one: "
              f"serial start-up {a_s:.2f} s (the designs), {b_s * 1e3:.3f} ms per trial"]
     ratio = float("nan")

@@ -532,9 +532,11 @@ class KinematicModel:
             raise ConvergenceError(message, indices=bad)
         return poses
 
-    def forward_status(self, q, params: ParameterSet, *, seed=None, closed_form: bool = True
+    def forward_status(self, q, params: ParameterSet | np.ndarray, *, seed=None, closed_form: bool = True
                        ) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`forward` row by row: the poses and which rows have one, instead of failing the batch.
+
+        ``params`` may also be the array ``(n_legs, n_params)`` of a parameter set.
 
         Returns
         -------

@@ -35,6 +35,9 @@ _M128 = (1 << 128) - 1
 
 #: None until the first batch has been compared with numpy; then whether the fast path agrees.
 _VERIFIED: bool | None = None
+#: Fewer streams than this are seeded by numpy itself (the vectorized pass costs about 150 us
+#: whatever the batch, numpy about 9 us per stream).
+BATCH_MIN = 32
 
 
 def _mix_pool(words: np.ndarray) -> np.ndarray:
@@ -50,7 +53,7 @@ def _mix_pool(words: np.ndarray) -> np.ndarray:
         return value ^ (value >> np.uint32(16))
 
     def mix(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        r = np.uint32(_MIX_L) * x - np.uint32(_MIX_R) * y
+        r: np.ndarray = np.uint32(_MIX_L) * x - np.uint32(_MIX_R) * y
         return r ^ (r >> np.uint32(16))
 
     zero = np.zeros(T, np.uint32)
@@ -117,7 +120,7 @@ def stream_seeds(seed: int, keys) -> list[int]:
     keys = np.asarray(keys, dtype=np.int64)
     if keys.ndim == 1:
         keys = keys[:, None]
-    fast = _fast_stream_seeds(seed, keys) if _verified_or_check() else None
+    fast = _fast_stream_seeds(seed, keys) if len(keys) >= BATCH_MIN and _verified_or_check() else None
     if fast is None:
         return [stream_seed(seed, *k) for k in keys.tolist()]
     return [int(s) for s in fast]
@@ -175,9 +178,10 @@ def _self_check() -> bool:
 def seeded_generators(seeds: Sequence) -> Iterator[np.random.Generator]:
     """``np.random.default_rng(s)`` for each seed in turn (the same numbers).
 
-    With integer seeds (below 2**63) one generator is re-seeded in place for each: a generator
-    yielded is valid until the next one is asked for (draw from it, do not keep it). Other
-    seeds (SeedSequences, sequences of ints) get numpy's own generators.
+    With at least :data:`BATCH_MIN` integer seeds (below 2**63) one generator is re-seeded in
+    place for each: a generator yielded is valid until the next one is asked for (draw from it,
+    do not keep it). Other seeds (SeedSequences, sequences of ints) and short lists get numpy's
+    own generators.
 
     Yields
     ------
@@ -187,7 +191,8 @@ def seeded_generators(seeds: Sequence) -> Iterator[np.random.Generator]:
     from ._simulation import as_seed_sequence
 
     ints = all(isinstance(s, (int, np.integer)) and not isinstance(s, bool) and 0 <= int(s) < 2**63 for s in seeds)
-    states = _pcg_states(np.array([int(s) for s in seeds], np.uint64)) if ints and len(seeds) and _verified_or_check() else None
+    fast = ints and len(seeds) >= BATCH_MIN and _verified_or_check()
+    states = _pcg_states(np.array([int(s) for s in seeds], np.uint64)) if fast else None
     if states is None:
         for s in seeds:
             yield np.random.default_rng(as_seed_sequence(s))

@@ -48,6 +48,7 @@ def test_legs_together_equal_one_by_one(name):
 def test_vectorized_stream_seeds_are_numpys():
     from pmcal import _seeding
 
+    assert _seeding.BATCH_MIN <= 40
     rng = np.random.default_rng(11)
     for width in (1, 2, 3, 4, 5, 7):  # entropy shorter than, equal to and longer than the pool of four
         keys = rng.integers(0, 2**32, size=(40, width))
@@ -56,6 +57,7 @@ def test_vectorized_stream_seeds_are_numpys():
             want = [int(np.random.SeedSequence([seed, *k]).generate_state(2, np.uint64)[0] >> np.uint64(1))
                     for k in keys.tolist()]
             assert _seeding.stream_seeds(seed, keys) == want
+            assert _seeding._fast_stream_seeds(seed, keys).tolist() == want  # the vectorized pass itself
             assert [_seeding.stream_seed(seed, *k) for k in keys.tolist()] == want
 
 
@@ -63,10 +65,13 @@ def test_seeded_generators_draw_default_rngs_numbers():
     from pmcal import _seeding
 
     seeds = [0, 1, 2**32 - 1, 2**32, 2**63 - 1, *np.random.default_rng(2).integers(0, 2**63, 50).tolist()]
+    used = set()
     for s, gen in zip(seeds, _seeding.seeded_generators(seeds)):
         ref = np.random.default_rng(s)
         assert np.array_equal(gen.normal(size=(7, 2)), ref.normal(size=(7, 2)))
         assert np.array_equal(gen.normal(size=5), ref.normal(size=5))
+        used.add(id(gen))
+    assert len(used) == 1  # the fast path: one generator re-seeded in place
     # other seeds (a SeedSequence, a list of ints) take numpy's own generators
     odd = [np.random.SeedSequence(5), [1, 2]]
     for s, gen in zip(odd, _seeding.seeded_generators(odd)):
@@ -81,10 +86,10 @@ def test_seeding_falls_back_to_numpy_when_its_check_fails(monkeypatch):
     monkeypatch.setattr(_seeding, "_PCG_MULT", _seeding._PCG_MULT + 2)  # a wrong constant: the self-check catches it
     assert _seeding._verified_or_check() is False
     assert _seeding._VERIFIED is False
-    seeds = [4, 9]
+    seeds = list(range(4, 4 + _seeding.BATCH_MIN))
     for s, gen in zip(seeds, _seeding.seeded_generators(seeds)):
         assert np.array_equal(gen.normal(size=4), np.random.default_rng(s).normal(size=4))
-    keys = [[6, 1, 2], [6, 2, 2]]
+    keys = [[6, t, 2] for t in range(_seeding.BATCH_MIN)]
     assert _seeding.stream_seeds(3, keys) == [_seeding.stream_seed(3, *k) for k in keys]
 
 
