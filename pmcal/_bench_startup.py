@@ -87,37 +87,41 @@ def bench_startup(quick: bool = False) -> list[dict]:
     return out
 
 
-def _timed_mc(model, kind: str, workers: int, small: int, large: int) -> tuple[float, float, float, object]:
-    """Open an executor, run ``monte_carlo`` on ``small`` trials (the workers start) and then on ``large``.
+def _timed_mc(model, kind: str, workers: int, small: int, large: int) -> tuple[float, float, object]:
+    """Open an executor, run ``monte_carlo`` on ``small`` trials (the workers start), then ``small`` and ``large`` again.
 
-    Returns the time to open the executor and run the small study (start-up included), the time
-    of the large study on the warm executor, the time of the designs alone, and the large result.
+    Returns the start-up (opening the executor and the small study, less ``small`` trials at the
+    warm cost), the warm cost per trial (the difference of the warm large and small studies, best
+    of two each, over their difference in trials: the designs and other fixed work cancel) and
+    the large result.
     """
     from ._executors import make_executor
     from ._montecarlo import monte_carlo
-    from ._pipeline import COMPARED, CalibrationProtocol
 
-    t0 = time.perf_counter()
-    for s in COMPARED:
-        CalibrationProtocol(model, strategy=s, seed=0).plan()
-    t_plan = time.perf_counter() - t0
     t0 = time.perf_counter()
     with make_executor(kind, workers=workers) as ex:
         monte_carlo(model, trials=small, seed=0, executor=ex, n_grid=400)
         t_first = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        res = monte_carlo(model, trials=large, seed=0, executor=ex, n_grid=400)
-        t_large = time.perf_counter() - t0
-    return t_first, t_large, t_plan, res
+        t_small = t_large = float("inf")
+        for _ in range(2):  # best of two: the designs' time drifts by tenths of a second on a busy machine
+            t0 = time.perf_counter()
+            monte_carlo(model, trials=small, seed=0, executor=ex, n_grid=400)
+            t_small = min(t_small, time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            res = monte_carlo(model, trials=large, seed=0, executor=ex, n_grid=400)
+            t_large = min(t_large, time.perf_counter() - t0)
+    b = max(t_large - t_small, 0.0) / (large - small)
+    return t_first - small * b, b, res
 
 
 def bench_executors(quick: bool = False) -> dict:
     """Serial vs process pool vs Dask for the 5R ``monte_carlo``: start-up, cost per trial, break-even.
 
     Each executor is opened afresh and runs a small study (its workers start: interpreter,
-    imports, the model rebuilt from the cache) and then a large one on the warm workers. The
-    large run gives the cost per trial ``b`` (its time less the designs, over the trials); the
-    small one the start-up ``a`` (its time less ``small * b``). The break-even count is
+    imports, the model rebuilt from the cache), then the small study and a large one on the
+    warm workers. The two warm runs give the cost per trial ``b`` (the difference of their
+    times over the difference of their trials: the designs and other fixed work cancel); the
+    first one the start-up ``a`` (its time less ``small * b``). The break-even count is
     ``(a_parallel - a_serial) / (b_serial - b_parallel)``. The numbers must be the same on every
     executor (the detail says whether they are). ``--quick`` times the process pool only.
     """
@@ -129,19 +133,19 @@ def bench_executors(quick: bool = False) -> dict:
     model = build_model("planar-5r")
     model.workspace()
     workers = 2
-    small, large = (workers * DEFAULT_CHUNK, 600) if quick else (workers * DEFAULT_CHUNK, 2000)
+    # two chunks per worker in the small study, so that every worker has started before the large one
+    small, large = (2 * workers * DEFAULT_CHUNK, 1600) if quick else (2 * workers * DEFAULT_CHUNK, 4000)
     kinds = ["serial", "process"] + ([] if quick else ["dask"])
     fits: dict[str, tuple[float, float]] = {}
     results: dict[str, Any] = {}
     for kind in kinds:
         try:
-            t_first, t_large, t_plan, res = _timed_mc(model, kind, workers, small, large)
+            a, b, res = _timed_mc(model, kind, workers, small, large)
         except Exception as exc:  # e.g. no dask installed: reported, not fatal
             fits[kind] = (float("nan"), float("nan"))
             results[kind] = f"{type(exc).__name__}: {exc}"
             continue
-        b = max(t_large - t_plan, 0.0) / large
-        fits[kind] = (t_first - small * b, b)
+        fits[kind] = (a, b)
         results[kind] = res
     ref = results["serial"]
     same = all(not isinstance(r, str) and all(
@@ -150,7 +154,7 @@ def bench_executors(quick: bool = False) -> dict:
     a_s, b_s = fits["serial"]
     parts = [f"5R monte_carlo, both strategies, workspace RMS, chunks of {DEFAULT_CHUNK}, {workers} workers; start-up from a "
              f"{small}-trial study on a fresh executor, cost per trial from a {large}-trial study on the warm one: "
-             f"serial start-up {a_s:.2f} s (the designs), {b_s * 1e3:.3f} ms per trial"]
+             f"serial start-up {a_s:.2f} s (the designs and the study's other fixed work), {b_s * 1e3:.3f} ms per trial"]
     ratio = float("nan")
     for kind in kinds[1:]:
         a, b = fits[kind]
