@@ -475,7 +475,8 @@ def monte_carlo(model: KinematicModel, *, trials: int = 100, seed: int = 0,
         Runs chunks of trials (default: serially, in this process). The numbers do not
         depend on it: trial ``t`` draws from the stream ``(seed, t)``.
     chunk_size : int, optional
-        Trials per task (default :data:`DEFAULT_CHUNK`, 200), identified together; the numbers do not depend on it.
+        Trials per task (default :data:`DEFAULT_CHUNK`, 200), identified together; the numbers do not depend
+        on it beyond rounding.
     progress : bool
         Draw a progress bar on standard error.
     setup : MeasurementSetup, optional
