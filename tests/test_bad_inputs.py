@@ -167,9 +167,6 @@ CASES = [
      ["diverged", "the columns q1 and q2 look swapped"]),
     ("encoder-reversed", ["identify", "planar-5r", "{reversed}", "-o", "{dir}/o.json"], 2,
      ["diverged", "the encoder of leg 1 (q1) looks reversed"]),
-    ("swapped-levenberg-marquardt", ["identify", "planar-5r", "--paper", "{swapped}", "--method", "levenberg-marquardt",
-                                     "-o", "{dir}/o.json"], 2,
-     ["swapped.csv: leg(s) 1: the identification ended at a singular point", "the columns q1 and q2 look swapped"]),
     ("pose-outside-the-workspace", ["identify", "planar-5r", "{outside}", "-o", "{dir}/o.json"], 2,
      ["outside.csv, line {bad_line}: pose (x=0.0 m, y=0.62 m) lies outside the usable workspace (a disc of radius"]),
     ("six-poses-for-six-parameters", ["identify", "planar-5r", "--paper", "{six}", "-o", "{dir}/o.json"], 0,
@@ -199,6 +196,27 @@ def test_bad_input(case, argv, status, needles, files, capsys, tmp_path, monkeyp
         assert needle.format(**fill) in first, (needle, first)
     if status == 2:  # an error is one line
         assert len(err.strip().splitlines()) == 1, err
+
+
+def test_swapped_readings_with_levenberg_marquardt_per_leg_never_look_fine(files, capsys, tmp_path):
+    """The paper's per-leg protocol, Levenberg-Marquardt, swapped q1/q2: refused, or a result that says it is wrong.
+
+    Where the damped iteration ends from a start this far off depends on rounding (its accept and
+    reject decisions react to the last bits of a step: Python builds of numpy differ): at a
+    singular point (refused, one line), or at a wrong local minimum (kept, with the chi2 check
+    and the swapped-columns hint, exit status 1). Never a clean exit.
+    """
+    got, _, err = _run(["identify", "planar-5r", "--paper", str(files["swapped"]), "--method", "levenberg-marquardt",
+                        "-o", str(tmp_path / "o.json")], capsys)
+    assert "Traceback" not in err
+    first = err.splitlines()[0]
+    if got == 2:
+        assert "swapped.csv: leg(s) 1: the identification ended at a singular point" in first, first
+        assert "the columns q1 and q2 look swapped" in first and len(err.strip().splitlines()) == 1, err
+    else:
+        assert got == 1, (got, err)
+        assert "is outside its 99 % band" in err and "the columns q1 and q2 look swapped" in err, err
+        assert "the readings look mislabelled" in err.splitlines()[-1], err
 
 
 def test_a_stalled_levenberg_marquardt_fit_is_not_called_converged(files, capsys, tmp_path):

@@ -66,20 +66,16 @@ REAL = {
 
 
 def forward(qs: np.ndarray, phis: list[np.ndarray]) -> np.ndarray:
-    """Closed-form FK, end effector above the elbows: the left intersection of B1->B2 circles."""
-    B = []
-    for j, ph in enumerate(phis):
-        lj, _, axj, ayj, kj, gj = ph
-        th = kj * qs[:, j] + gj
-        B.append(np.column_stack([axj + lj * np.cos(th), ayj + lj * np.sin(th)]))
-    L1, L2 = phis[0][1], phis[1][1]
-    e = B[1] - B[0]
-    dist = np.hypot(e[:, 0], e[:, 1])
-    e = e / dist[:, None]
+    """Closed-form FK, end effector above the elbows: the left intersection of the B1->B2 circles."""
+    (l1, L1, ax1, ay1, k1, g1), (l2, L2, ax2, ay2, k2, g2) = phis
+    t1, t2 = k1 * qs[:, 0] + g1, k2 * qs[:, 1] + g2
+    b1x, b1y = ax1 + l1 * np.cos(t1), ay1 + l1 * np.sin(t1)  # elbow B1
+    ex, ey = ax2 + l2 * np.cos(t2) - b1x, ay2 + l2 * np.sin(t2) - b1y  # B1 -> B2
+    dist = np.hypot(ex, ey)
+    ex, ey = ex / dist, ey / dist
     a = (L1**2 - L2**2 + dist**2) / (2 * dist)
     h = np.sqrt(L1**2 - a**2)  # NaN where the circles do not meet: no assembly
-    n = np.column_stack([-e[:, 1], e[:, 0]])
-    return B[0] + a[:, None] * e + h[:, None] * n
+    return np.column_stack([b1x + a * ex - h * ey, b1y + a * ey + h * ex])
 
 
 def workspace(context: pmcal.WorkspaceContext) -> pmcal.DiscWorkspace:
