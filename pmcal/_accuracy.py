@@ -114,10 +114,9 @@ def pose_errors(model: KinematicModel, params: ParameterSet, measurements: Measu
         For rows of a measurement setup (target positions, or poses in a sensor frame): their
         pose errors need the identified sensor frame and targets, which this does not take yet.
     """
-    if measurements.targets is not None or measurements.frame != "base":
-        what = "target positions" if measurements.targets is not None else "poses in a sensor frame"
+    if measurements.setup_kind is not None:
         raise NotImplementedError(
-            f"{measurements.source}: held-out accuracy of {what} is not implemented; measure the held-out poses "
+            f"{measurements.source}: held-out accuracy of {measurements.setup_kind} is not implemented; measure the held-out poses "
             "in the base frame (the full pose), or compare the identified model's predictions yourself")
     predicted = _forward(model, params, measurements, measurements.joints, measurements.poses, label)
     pos = _columns(model, "m")

@@ -244,8 +244,8 @@ def check_covariance(src: str, M: np.ndarray, names: list[str]) -> None:
     corr = M / np.outer(scale, scale)
     lam, V = np.linalg.eigh(0.5 * (corr + corr.T))
     if lam[0] < -1e-8 * max(1.0, float(lam[-1])):
-        v = V[:, 0]
-        order = np.argsort(-np.abs(v))
-        terms = " ".join(f"{v[j]:+.2g}*{names[j]}" for j in order if abs(v[j]) >= 0.05 * np.abs(v).max())
+        from ._covariance import combination
+
+        terms = combination(V[:, 0], names, digits=2)
         raise ParameterFileError(f"{src}: covariance is not positive semidefinite (indefinite): the combination "
                                  f"{terms} of the standardised parameters would have variance {lam[0]:.3g}")

@@ -413,11 +413,6 @@ class CoupledLinearization(Linearization):
         return ey, eq
 
 
-def _gauge_text(v: np.ndarray, names: tuple[str, ...]) -> str:
-    order = np.argsort(-np.abs(v))
-    return " ".join(f"{v[j]:+.3g}*{names[j]}" for j in order if abs(v[j]) >= 0.05 * np.abs(v).max())
-
-
 def find_gauge(lin: CoupledLinearization, candidates: np.ndarray) -> Gauge:
     """The gauge directions of a linearisation and the parameters that fix them.
 
@@ -466,7 +461,7 @@ def find_gauge(lin: CoupledLinearization, candidates: np.ndarray) -> Gauge:
         held = list(range(k))  # pragma: no cover - a null space always has k independent rows
     # each direction written as the change that moves one held parameter by 1 and the others not
     canon = null @ np.linalg.solve(null[held], np.eye(k))
-    directions = tuple(f"moving {names[held[j]]} alone: " + _gauge_text(canon[:, j], names) for j in range(k))
+    directions = tuple(f"moving {names[held[j]]} alone: " + _covariance.combination(canon[:, j], names) for j in range(k))
     order = sorted(range(k), key=lambda j: held[j])
     return Gauge(tuple(names[held[j]] for j in order), tuple(directions[j] for j in order))
 

@@ -19,7 +19,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["whiten", "information", "inverse_spd", "cramer_rao", "sandwich", "estimator_covariance", "embed", "correlation"]
+__all__ = ["whiten", "information", "inverse_spd", "cramer_rao", "sandwich", "estimator_covariance", "embed", "correlation",
+           "combination"]
 
 
 def inverse_spd(M: np.ndarray) -> np.ndarray:
@@ -131,3 +132,14 @@ def correlation(cov: np.ndarray) -> np.ndarray:
     std = np.sqrt(np.clip(np.einsum("...ii->...i", cov), 0.0, None))
     with np.errstate(all="ignore"):
         return cov / (std[..., :, None] * std[..., None, :])
+
+
+def combination(v: np.ndarray, names, digits: int = 3) -> str:
+    """A direction ``v`` in parameter space written out (``"+0.71*1.l -0.71*1.L"``).
+
+    Its terms of at least 5 % of the largest, the largest first, each with ``digits``
+    significant digits: how weak directions, gauge freedoms and indefinite combinations are named.
+    """
+    v = np.asarray(v, float)
+    order = np.argsort(-np.abs(v))
+    return " ".join(f"{v[j]:+.{digits}g}*{names[j]}" for j in order if abs(v[j]) >= 0.05 * np.abs(v).max())

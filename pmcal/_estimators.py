@@ -282,7 +282,6 @@ class LevenbergMarquardt(Estimator):
             active &= ~stuck
         return EstimatorFit(z, evaluations, success, tuple(status), diverged)
 
-
     #: Largest predicted gain of a converged fit (fraction of the cost).
     #:
     #: A rejected tiny step ends the fit as converged only when the undamped step's predicted

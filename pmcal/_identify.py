@@ -158,11 +158,9 @@ def _report(s: np.ndarray, Vt: np.ndarray, zero: np.ndarray, names: Sequence[str
     rel = s / smax
     rank = int(np.sum(rel > tol))
     cond = float(smax / s[-1]) if s[-1] > 0 and rank == n else float("inf")
+
     def direction(i: int) -> str:
-        v = Vt[i]
-        order = np.argsort(-np.abs(v))
-        terms = [f"{v[j]:+.3g}*{names[j]}" for j in order if abs(v[j]) >= 0.05 * np.abs(v).max()]
-        return " ".join(terms) + f" (s/s_max = {rel[i]:.1e})"
+        return _covariance.combination(Vt[i], names) + f" (s/s_max = {rel[i]:.1e})"
 
     weak = []
     for i in range(n):
@@ -407,9 +405,13 @@ class JointSpaceProblem:
         S = self.sq**2 * np.eye(L) + np.einsum("tnim,m,tnjm->tnij", G, self.sp**2, G)
         return e, C, S, reached
 
+    def free_columns(self, C: np.ndarray) -> np.ndarray:
+        """The free parameters' columns of ``C (..., n)`` (``C`` itself when every parameter is free)."""
+        return C[..., self.free] if self.free.size < C.shape[-1] else C
+
     def stacked(self, C: np.ndarray) -> np.ndarray:
         """Block-diagonal stacking of the free columns: ``(T, N, L, n) -> (T, N, L, L * n_free)``."""
-        C = C[..., self.free] if self.free.size < C.shape[-1] else C
+        C = self.free_columns(C)
         T, N, L, nf = C.shape
         if L == 1:
             return C
@@ -418,11 +420,6 @@ class JointSpaceProblem:
             A[:, :, i, i * nf : (i + 1) * nf] = C[:, :, i, :]
         return A
 
-    @staticmethod
-    def whiten(S: np.ndarray, *arrays: np.ndarray) -> list[np.ndarray]:
-        """``Lc^-1 a`` for each array (:func:`pmcal._covariance.whiten`)."""
-        return _covariance.whiten(S, *arrays)
-
     def linearize(self, z: np.ndarray, weighted: bool) -> Linearization:
         """The residuals ``b (T, N L)`` and Jacobian ``A (T, N L, p)`` for an estimator (:mod:`pmcal._estimators`)."""
         e, C, S, reached = self.evaluate(z, noise=weighted)
@@ -430,10 +427,10 @@ class JointSpaceProblem:
         if not weighted and len(self.legs) > 1:  # no unknown or residual common to two legs: leg by leg
             if not valid.all():
                 e, C = np.where(valid[:, None, None], e, 0.0), np.where(valid[:, None, None, None], C, 0.0)
-            return BlockDiagonalLinearization(e, C[..., self.free] if self.free.size < C.shape[-1] else C, valid)
+            return BlockDiagonalLinearization(e, self.free_columns(C), valid)
         A = self.stacked(C)
         if weighted:
-            e, A = self.whiten(np.where(valid[:, None, None, None], S, np.eye(S.shape[-1])), e, A)
+            e, A = _covariance.whiten(np.where(valid[:, None, None, None], S, np.eye(S.shape[-1])), e, A)
         T = self.n_trials
         b, A = e.reshape(T, -1), A.reshape(T, -1, self.n_unknowns)
         if not valid.all():  # zeros where the residuals cannot be evaluated
@@ -539,7 +536,7 @@ def _solve(problem: JointSpaceProblem, estimator: Estimator, residuals: bool = T
         A = problem.stacked(C if every else np.where(valid[:, None, None, None], C, 0.0))
         cov, crb = _covariance.estimator_covariance(A, S_safe, estimator.weighted)
         cov, crb = _covariance.embed(cov, free_all, size), _covariance.embed(crb, free_all, size)
-        white = problem.whiten(S_safe, e)[0] if residuals else np.empty((T, 0, L))
+        white = _covariance.whiten(S_safe, e)[0] if residuals else np.empty((T, 0, L))
     return _Solution(problem, fit, problem.full(fit.z), e, C, S, cov, crb, white, valid)
 
 

@@ -125,6 +125,17 @@ class Measurements:
         return np.flatnonzero((self.leg == leg) | (self.leg == COMMON))
 
     @property
+    def setup_kind(self) -> str | None:
+        """What the rows measure when it is not the full pose in the base frame, else None.
+
+        ``"target positions"`` or ``"poses in a sensor frame"``: rows of a measurement setup,
+        whose pose errors need its identified sensor frame and targets.
+        """
+        if self.targets is not None:
+            return "target positions"
+        return None if self.frame == "base" else "poses in a sensor frame"
+
+    @property
     def observations(self) -> np.ndarray:
         """What the sensor gave per row, shape ``(N, d)``: target positions (flattened) or the poses."""
         return self.poses if self.targets is None else self.targets.reshape(len(self), -1)

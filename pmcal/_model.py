@@ -18,6 +18,7 @@ from ._parameters import ParameterSet
 from ._symbolic import CompiledLeg, compile_leg, stack_columns
 from ._types import MechanismSpec
 from .exceptions import ConvergenceError, DataError, PluginError, PmcalError, UnreachablePoseError
+from .geometry import inverse_condition as _inverse_condition
 
 __all__ = ["KinematicModel", "LegDerivatives", "model_for_spec"]
 
@@ -74,25 +75,6 @@ IK_CHECK_SAMPLE = 256
 #: An identification re-checks its closed-form IK when a parameter has moved by more than this (relative to
 #: ``1 + |value|``) since the last check: its start, then far moves only (a diverging fit).
 IK_RECHECK = 1e-2
-
-
-def _inverse_condition(A: np.ndarray) -> np.ndarray:
-    """s_min / s_max of a stack of matrices ``(N, a, b)``; closed form for 2 x 2; 0 where an entry is not finite."""
-    if A.shape[1:] == (2, 2):
-        a, b, c, d = A[:, 0, 0], A[:, 0, 1], A[:, 1, 0], A[:, 1, 1]
-        fro = a * a + b * b + c * c + d * d
-        det = np.abs(a * d - b * c)
-        disc = np.sqrt(np.maximum(fro * fro - 4 * det * det, 0.0))
-        smax2 = 0.5 * (fro + disc)
-        with np.errstate(all="ignore"):
-            return np.where(smax2 > 0, det / smax2, 0.0)
-    out = np.zeros(A.shape[0])
-    finite = np.isfinite(A).all(axis=(1, 2))  # a singular pose's inf/NaN entries: index 0 (LAPACK refuses them)
-    if finite.any():
-        s = np.linalg.svd(A[finite], compute_uv=False)
-        with np.errstate(all="ignore"):
-            out[finite] = np.where(s[:, 0] > 0, s[:, -1] / s[:, 0], 0.0)
-    return out
 
 
 def _describe_indices(idx: np.ndarray, limit: int = 5) -> str:
@@ -366,13 +348,14 @@ class KinematicModel:
         against the constraint (:meth:`_check_closed_form`; the identification checks at its
         start and whenever its parameters move far).
         """
-        if leg is not None and np.ndim(leg) == 1 and len({self.leg_branch(int(k), branch) for k in np.atleast_1d(leg)}) > 1:
-            legs = np.asarray(leg, int)
-            q, ok = np.zeros(poses.shape[:-1]), np.zeros(poses.shape[:-1], bool)
-            for name in dict.fromkeys(self.leg_branch(int(k), branch) for k in legs):
-                rows = np.flatnonzero([self.leg_branch(int(k), branch) == name for k in legs])
-                q[rows], ok[rows] = self._inverse_leg(poses[rows], np.asarray(phi)[rows], name, check=check)
-            return q, ok
+        if leg is not None and np.ndim(leg) == 1:  # one leg per pose: each branch's rows on their own
+            names = np.array([self.leg_branch(k, branch) for k in range(self.n_legs)])[np.asarray(leg, int)]
+            if len(set(names.tolist())) > 1:
+                q, ok = np.zeros(poses.shape[:-1]), np.zeros(poses.shape[:-1], bool)
+                for name in dict.fromkeys(names.tolist()):
+                    rows = np.flatnonzero(names == name)
+                    q[rows], ok[rows] = self._inverse_leg(poses[rows], np.asarray(phi)[rows], name, check=check)
+                return q, ok
         if leg is not None and np.size(leg):
             branch = self.leg_branch(int(np.ravel(leg)[0]), branch)
         branch = branch or self.spec.working_mode

@@ -237,6 +237,11 @@ def _shared_statistics(st: StrategyStatistics) -> list[dict]:
     return out
 
 
+def _trial_seeds(seed: int, proto: CalibrationProtocol, task, trials: list[int]) -> list[int]:
+    """The noise streams of a design task's measurements in each trial: ``(seed, 6, trial, strategy, task)``."""
+    return stream_seeds(seed, [[6, t, proto.strategy.stream, *task.trial_key] for t in trials])
+
+
 def _trial_measurements(model: KinematicModel, name: str, proto: CalibrationProtocol, plan: Plan, trials: list[int],
                         truths: list[ParameterSet], cfg: dict) -> tuple[np.ndarray, np.ndarray, Measurements]:
     """Every trial's measurements of a plan, drawn from the streams ``(seed, 6, trial, strategy, task)``.
@@ -247,17 +252,16 @@ def _trial_measurements(model: KinematicModel, name: str, proto: CalibrationProt
     once and only the noise is drawn per trial (the same numbers as simulating each trial on
     its own).
     """
-    seed, noise = cfg["seed"], cfg["noise"]
-    stream = proto.strategy.stream
+    noise = cfg["noise"]
     P, Q, tags = [], [], []
     counts = cfg.setdefault("counts", {})
     for task in plan.tasks:
         poses = plan.designs[task.name][0]
-        seeds = stream_seeds(seed, [[6, t, stream, *task.trial_key] for t in trials])
-        if cfg["real_sigma"]:  # every trial's truth reaches every designed pose (_trial_truth)
+        seeds = _trial_seeds(cfg["seed"], proto, task, trials)
+        if cfg["real_sigma"]:  # every trial's truth reaches every designed pose, computed by _trial_truth
             tags.append(np.full(poses.shape[0], task.tag))
-            draws = [VirtualMechanism(model, tr, noise).measure_arrays(poses, [sd], counts=counts)
-                     for tr, sd in zip(truths, seeds)]
+            draws = [VirtualMechanism(model, tr, noise).measure_arrays(poses, [sd], reached[name, task.name], counts)
+                     for tr, sd, reached in zip(truths, seeds, cfg["trial_truths"])]
             r, q = np.concatenate([d[0] for d in draws]), np.concatenate([d[1] for d in draws])
         else:  # the noise-free readings and reached poses of the study, memoised (_truths); unreached poses skipped
             qt, true, ok = cfg["truth"][name, task.name]
@@ -282,12 +286,11 @@ def _setup_measurements(proto: CalibrationProtocol, plan: Plan, trials: list[int
     fixed: then the noise-free readings and reached poses are computed once and only the noise
     is drawn per trial (the same numbers as simulating each trial on its own).
     """
-    stream = proto.strategy.stream
     parts: list[list[Measurements]] = [[] for _ in trials]
     for task in plan.tasks:
         poses = plan.designs[task.name][0]
         tags = np.full(poses.shape[0], task.tag)
-        seeds = stream_seeds(cfg["seed"], [[6, t, stream, *task.trial_key] for t in trials])
+        seeds = _trial_seeds(cfg["seed"], proto, task, trials)
         if len(sims) > 1:
             draws = [sim.measure(poses, tags, sd) for sim, sd in zip(sims, seeds)]
         else:
@@ -313,25 +316,30 @@ def _truths(model: KinematicModel, protocols: dict[str, CalibrationProtocol], pl
 _TRUTH_DRAWS = 100
 
 
-def _trial_truth(model: KinematicModel, plans: dict[str, Plan], cfg: dict, t: int) -> ParameterSet:
+def _trial_truth(model: KinematicModel, plans: dict[str, Plan], cfg: dict, t: int
+                 ) -> tuple[ParameterSet, dict[tuple[str, str], tuple[np.ndarray, np.ndarray]]]:
     """Trial ``t``'s real parameters (``--real-sigma``), redrawn until they reach every designed pose.
 
     The first draw is the stream ``(seed, 5, t)`` (the numbers of a study where nothing is
     redrawn do not change); a real mechanism that has no pose in the assembly mode for the
     commands of some designed pose is redrawn from ``(seed, 5, t, attempt)`` and counted.
+    Returns the parameters and, per ``(strategy, task)``, the noise-free readings and reached
+    poses that were checked (what the trial's measurements add noise to).
     """
     for attempt in range(_TRUTH_DRAWS):
         key = (5, t) if attempt == 0 else (5, t, attempt)
         truth = disturbed_parameters(model, cfg["real_sigma"], _stream(cfg["seed"], *key))
         sim = VirtualMechanism(model, truth, cfg["noise"])
         try:
-            if all(sim.truth(plan.designs[task.name][0])[2].all() for plan in plans.values() for task in plan.tasks):
-                if attempt:
-                    counts = cfg.setdefault("counts", {})
-                    counts["redrawn_real"] = counts.get("redrawn_real", 0) + attempt
-                return truth
+            reached = {(name, task.name): sim.truth(plan.designs[task.name][0])
+                       for name, plan in plans.items() for task in plan.tasks}
         except PmcalError:  # a command beyond a joint limit, an unreachable design: another draw
             continue
+        if all(ok.all() for _, _, ok in reached.values()):
+            if attempt:
+                counts = cfg.setdefault("counts", {})
+                counts["redrawn_real"] = counts.get("redrawn_real", 0) + attempt
+            return truth, {k: (q, true) for k, (q, true, _) in reached.items()}
     raise DataError(f"trial {t}: {_TRUTH_DRAWS} draws of real parameters (--real-sigma {cfg['real_sigma']:g}) could not "
                     "reach every designed pose in the assembly mode; the disturbance is too large for this design")
 
@@ -350,7 +358,11 @@ def _chunk(model: KinematicModel, protocols: dict[str, CalibrationProtocol], pla
     trials = list(chunk)
     L, n = model.n_legs, model.n_params
     cfg = {**cfg, "counts": {}}  # this chunk's redraws
-    truths = [_trial_truth(model, plans, cfg, t) if cfg["real_sigma"] else cfg["real"] for t in trials]
+    if cfg["real_sigma"]:
+        drawn = [_trial_truth(model, plans, cfg, t) for t in trials]
+        truths, cfg["trial_truths"] = [d[0] for d in drawn], [d[1] for d in drawn]
+    else:
+        truths = [cfg["real"]] * len(trials)
     T = len(trials)
     held = _held_out_measurements(model, trials, truths, cfg)
     out: dict[str, tuple] = {}

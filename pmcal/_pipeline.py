@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from . import _covariance
 from ._accuracy import HELD_OUT_POSES, held_out_summary
 from ._coupled import design_blocks, identify_coupled, structural_gauge
 from ._design import DesignResult, continuous_design, exchange_design, get_criterion, observability_indices
@@ -427,8 +428,7 @@ class CalibrationProtocol:
             self._check_rows_fix_poses(model)
         get_criterion(criterion)
         n_free = int(model.free.sum())
-        rows = self.strategy.rows_per_leg(model, int(poses_per_leg))
-        leg, fewest = min(rows.items(), key=lambda kv: kv[1])
+        leg, fewest = self.strategy.fewest_rows(model, int(poses_per_leg))
         if int(poses_per_leg) < 1 or fewest < n_free:
             per_pose = max(fewest / max(int(poses_per_leg), 1), 1.0)
             raise DataError(
@@ -528,7 +528,7 @@ class CalibrationProtocol:
         _, C, S, _ = problem.evaluate(problem.start())
         blocks = problem.stacked(C)[0]
         if (self.estimator.weighted if weighted is None else weighted) and problem.sq > 0:
-            blocks = problem.whiten(S[0], blocks)[0]
+            blocks = _covariance.whiten(S[0], blocks)[0]
         return blocks
 
     def _prediction(self, legs: tuple[int, ...], always: bool = False) -> np.ndarray | None:
@@ -753,7 +753,7 @@ class CalibrationProtocol:
         pool = self.candidates()
         n = self.poses_per_leg if poses_per_leg is None else int(poses_per_leg)
         n_free = int(self.model.free.sum())
-        fewest = min(self.strategy.rows_per_leg(self.model, n).values())
+        fewest = self.strategy.fewest_rows(self.model, n)[1]
         if n < 1 or (measured is None and fewest < n_free):
             raise DataError(f"{n} new poses per leg: give at least 1 with measured poses, and without them enough "
                             f"that every leg gets {n_free} rows (the free parameters per leg; the {self.strategy.name} "

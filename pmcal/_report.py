@@ -413,7 +413,7 @@ def report_html(model: KinematicModel, parameters: str | os.PathLike, *, measure
     calibration = [(p, read_measurements(p, model)) for p in cal_files]
     held = [(p, read_measurements(p, model)) for p in held_files]
     for p, m in calibration + held:
-        if m.targets is not None or m.frame != "base":
+        if m.setup_kind is not None:
             raise NotImplementedError(f"{p}: the report's residuals and held-out errors of a measurement setup's rows "
                                       "(target positions, poses in a sensor frame) are not implemented; write the "
                                       "report without --measurements (parameters, identifiability, predicted error)")

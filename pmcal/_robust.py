@@ -50,7 +50,7 @@ if TYPE_CHECKING:  # pragma: no cover - the CLI imports this module at start-up:
     from ._pipeline import CalibrationProtocol, CalibrationResult
 
 __all__ = ["ALPHA", "MAX_FRACTION", "OUTLIER_POLICIES", "OutlierTest", "row_statistics", "robust_calibrate",
-           "exclude_lines"]
+           "exclude_lines", "line_or_row"]
 
 #: Family-wise false-alarm probability of the outlier test over one problem's rows.
 ALPHA = 0.01
@@ -131,18 +131,15 @@ def row_statistics(problem: JointSpaceProblem, weighted: bool) -> tuple[np.ndarr
     e, C, S, reached = problem.evaluate(problem.start())
     e, S = e[0], S[0]
     A = problem.stacked(C)[0]  # (N, L, p)
-    from ._covariance import inverse_spd
+    from ._covariance import estimator_covariance, information, inverse_spd
 
+    cov = estimator_covariance(A, S, weighted)[0]  # the estimator's covariance under the stated noise
+    ACA = np.einsum("nip,pq,njq->nij", A, cov, A)
     if weighted:
-        Si = np.linalg.inv(S)
-        cov = inverse_spd(np.einsum("nip,nij,njq->pq", A, Si, A))
-        V = S - np.einsum("nip,pq,njq->nij", A, cov, A)
-    else:
-        Hinv = inverse_spd(np.einsum("nip,niq->pq", A, A))
-        cov = Hinv @ np.einsum("nip,nij,njq->pq", A, S, A) @ Hinv
-        K = np.einsum("nip,pq,njq->nij", A, Hinv, A)
-        KS = K @ S
-        V = S - KS - np.swapaxes(KS, -1, -2) + np.einsum("nip,pq,njq->nij", A, cov, A)
+        V = S - ACA
+    else:  # the hat block K = A H^-1 A^T
+        KS = np.einsum("nip,pq,njq->nij", A, inverse_spd(information(A)), A) @ S
+        V = S - KS - np.swapaxes(KS, -1, -2) + ACA
     V = 0.5 * (V + np.swapaxes(V, -1, -2))
     if not np.isfinite(V).all():  # a singular fit: no test (the caller refuses the fit)
         N = e.shape[0]
@@ -220,12 +217,18 @@ def _check_solution(result: CalibrationResult, src: str) -> None:
                 "reversed joint readings, outliers) and the starting parameters")
 
 
-def _where(measurements: Measurements, flag: dict[str, Any]) -> str:
+def line_or_row(flag: dict[str, Any]) -> str:
+    """``"line 12"`` for a record of a row read from a file (``line``), else ``"row 3"``.
+
+    Returns
+    -------
+    str
+    """
     return f"line {flag['line']}" if flag["line"] is not None else f"row {flag['row']}"
 
 
-def _text(measurements: Measurements, flag: dict[str, Any]) -> str:
-    return (f"{_where(measurements, flag)} (leg {flag['leg']}: joint residual {flag['residual']:.3g} {flag['unit']}, "
+def _text(flag: dict[str, Any]) -> str:
+    return (f"{line_or_row(flag)} (leg {flag['leg']}: joint residual {flag['residual']:.3g} {flag['unit']}, "
             f"normalised {flag['statistic']:.3g} > {flag['critical']:.3g})")
 
 
@@ -281,7 +284,7 @@ def robust_calibrate(protocol: CalibrationProtocol, measurements: Measurements, 
         if not flags:
             return result, current, rejected
         if policy == "refuse":
-            worst = "; ".join(_text(current, f) for f in flags)
+            worst = "; ".join(_text(f) for f in flags)
             raise DataError(f"{src}: outlier(s) at {worst} (the outlier test at {test.alpha:g} over each problem's rows): "
                             "check these readings, exclude them (--exclude-lines) or let pmcal reject them "
                             "(--outliers reject)")
@@ -292,12 +295,11 @@ def robust_calibrate(protocol: CalibrationProtocol, measurements: Measurements, 
             lost = sum(1 for r in rejected if set(r["legs"]) & set(f["legs"]))
             limit = int(np.floor(test.max_fraction * (f["rows"] + lost)))
             if lost + 1 > limit:
-                lines = [_where(current, f)] + [f"line {r['line']}" if r["line"] is not None else f"row {r['row']}"
-                                                 for r in rejected if set(r["legs"]) & set(f["legs"])]
+                lines = [line_or_row(f)] + [line_or_row(r) for r in rejected if set(r["legs"]) & set(f["legs"])]
                 raise DataError(
                     f"{src}: leg(s) {', '.join(f['legs'])}: more than {limit} of {f['rows'] + lost} rows "
                     f"({test.max_fraction:.0%}) fail the outlier test (worst first: {', '.join(lines)}; "
-                    f"now {_text(current, f)}): the model or the stated noise does not fit these measurements "
+                    f"now {_text(f)}): the model or the stated noise does not fit these measurements "
                     "(units, swapped or reversed joint columns, the --sigma-* values); --outliers keep identifies "
                     "from every row")
             drop.append(f["row"])

@@ -227,6 +227,16 @@ class Strategy(ABC):
         return {leg: sum(t.n_poses for t in tasks if k in t.legs or self.reads_every_encoder)
                 for k, leg in enumerate(model.legs)}
 
+    def fewest_rows(self, model: KinematicModel, poses_per_leg: int) -> tuple[str, int]:
+        """The leg that gets the fewest rows from the designs of ``poses_per_leg``, and how many (:meth:`rows_per_leg`).
+
+        Returns
+        -------
+        tuple of (str, int)
+            The leg's name and its rows.
+        """
+        return min(self.rows_per_leg(model, poses_per_leg).items(), key=lambda kv: kv[1])
+
     def check_rows(self, model: KinematicModel, measurements: Measurements) -> None:
         """Refuse measurements that give some leg fewer rows than its free parameters.
 

@@ -356,10 +356,9 @@ def evaluate_parameters(model: KinematicModel, params: ParameterSet, cov=None, *
         For held-out rows of a measurement setup (target positions, or poses in a sensor
         frame), whose errors need the identified sensor frame and targets.
     """
-    if measurements is not None and (measurements.targets is not None or measurements.frame != "base"):
-        what = "target positions" if measurements.targets is not None else "poses in a sensor frame"
+    if measurements is not None and measurements.setup_kind is not None:
         raise NotImplementedError(
-            f"{measurements.source}: evaluating held-out {what} is not implemented; evaluate with held-out poses "
+            f"{measurements.source}: evaluating held-out {measurements.setup_kind} is not implemented; evaluate with held-out poses "
             "measured in the base frame (the full pose), or without --measurements for the predicted error")
     out: dict[str, Any] = {"mechanism": model.name, "units": "SI (m, rad)", "predicted": None, "held_out": None,
                            "accuracy": None}

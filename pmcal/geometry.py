@@ -12,6 +12,9 @@ frame is at ``p + R u`` in the base frame.
   matrix as the intrinsic z-y'-x'' sequence yaw, pitch, roll); singular at ``b = +-pi/2``;
 * :func:`rotation_2d` ``(t)``: the planar rotation by ``t``, ``[[cos t, -sin t], [sin t, cos t]]``.
 
+:func:`inverse_condition` is the conditioning index of a stack of Jacobians (numpy), as the
+framework computes it for :meth:`pmcal.KinematicModel.conditioning`.
+
 Every function takes ``module=sympy`` (the default: a ``sympy.Matrix`` of expressions, for a
 :class:`pmcal.LegTemplate` constraint) or ``module=numpy`` (arrays broadcast together, result of
 shape ``(..., 3, 3)`` or ``(..., 2, 2)``, for a vectorised workspace kernel), so the two never
@@ -30,7 +33,7 @@ from typing import Any
 import numpy as np
 import sympy
 
-__all__ = ["rotation_x", "rotation_y", "rotation_z", "rotation_rpy", "rotation_2d"]
+__all__ = ["rotation_x", "rotation_y", "rotation_z", "rotation_rpy", "rotation_2d", "inverse_condition"]
 
 
 def _matrix(rows: list[list[Any]], module) -> Any:
@@ -129,3 +132,35 @@ def rotation_2d(t, module=sympy):
     """
     c, s = module.cos(t), module.sin(t)
     return _matrix([[c, -s], [s, c]], module)
+
+
+def inverse_condition(A: np.ndarray) -> np.ndarray:
+    """``s_min / s_max`` of each matrix of a stack ``(N, a, b)``: 1 for a perfectly conditioned one, 0 at a singularity.
+
+    In closed form for 2 x 2 matrices, by SVD otherwise. A matrix with a non-finite entry (a
+    singular pose's) gets 0.
+
+    Parameters
+    ----------
+    A : numpy.ndarray, shape (N, a, b)
+
+    Returns
+    -------
+    numpy.ndarray, shape (N,)
+    """
+    A = np.asarray(A, float)
+    if A.shape[1:] == (2, 2):
+        a, b, c, d = A[:, 0, 0], A[:, 0, 1], A[:, 1, 0], A[:, 1, 1]
+        fro = a * a + b * b + c * c + d * d
+        det = np.abs(a * d - b * c)
+        disc = np.sqrt(np.maximum(fro * fro - 4.0 * det * det, 0.0))
+        smax2 = 0.5 * (fro + disc)
+        with np.errstate(all="ignore"):
+            return np.where(smax2 > 0, det / smax2, 0.0)
+    out = np.zeros(A.shape[0])
+    finite = np.isfinite(A).all(axis=(1, 2))  # LAPACK refuses inf/NaN entries (numpy >= 2.5)
+    if finite.any():
+        s = np.linalg.svd(A[finite], compute_uv=False)
+        with np.errstate(all="ignore"):
+            out[finite] = np.where(s[:, 0] > 0, s[:, -1] / s[:, 0], 0.0)
+    return out

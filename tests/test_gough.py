@@ -252,7 +252,9 @@ def test_workspace_kernel_matches_the_framework(model, ws):
 @pytest.mark.parametrize("scale", [1.0, 2.5])
 def test_fast_conditioning_test_equals_the_svd(ws, scale):
     """The Gram/Cholesky margin test decides exactly as the SVD index, in and beyond the box."""
-    from pmcal_plugins.gough._workspace import _conditioned, _inverse_condition
+    from pmcal_plugins.gough._workspace import _conditioned
+
+    from pmcal.geometry import inverse_condition as _inverse_condition
 
     centre = (ws.lower + ws.upper) / 2
     u = np.random.default_rng(23).uniform(-0.5, 0.5, size=(20_000, 6))

@@ -16,7 +16,7 @@ import numpy as np
 
 from .._io import read_measurements, read_parameters, read_setup_header, write_parameters, write_plan
 from .._measurements import Measurements
-from .._robust import ALPHA, OUTLIER_POLICIES
+from .._robust import ALPHA, OUTLIER_POLICIES, line_or_row
 from .._types import NoiseModel
 from ..exceptions import DataError
 from ._checks import count, line_list, output_folder, refuse_overwriting, seed
@@ -239,16 +239,15 @@ _SHOWN_OUTLIERS = 5
 def _warn_identify(source: str, report, rows: int) -> None:
     """The rows rejected, the probable outliers kept and the statistics' warnings, one line each (stderr)."""
     for r in report.rejected:
-        where = f"line {r['line']}" if r["line"] is not None else f"row {r['row']}"
-        print(f"pmcal identify: warning: {r.get('file', source)}, {where}: rejected as an outlier for leg {r['leg']} (joint residual "
-              f"{r['residual']:.3g} {r['unit']}, normalised {r['statistic']:.3g} above the critical {r['critical']:.3g} "
+        print(f"pmcal identify: warning: {r.get('file', source)}, {line_or_row(r)}: rejected as an outlier for leg "
+              f"{r['leg']} (joint residual {r['residual']:.3g} {r['unit']}, normalised {r['statistic']:.3g} above "
+              f"the critical {r['critical']:.3g} "
               f"of the outlier test at {report.outlier_test['alpha']:g} over {r['rows']} rows)", file=sys.stderr)
     if report.rejected:
         print(f"pmcal identify: warning: {source}: identified from {rows - len(report.rejected)} of {rows} rows "
               f"({len(report.rejected)} rejected, largest residual first; --outliers keep uses them all)", file=sys.stderr)
     for o in report.outliers[:_SHOWN_OUTLIERS]:
-        where = f"line {o['line']}" if o["line"] is not None else f"row {o['row']}"
-        print(f"pmcal identify: warning: {o.get('file', source)}, {where}: probable outlier for leg {o['leg']} "
+        print(f"pmcal identify: warning: {o.get('file', source)}, {line_or_row(o)}: probable outlier for leg {o['leg']} "
               f"(joint residual {o['residual']:.3g}, whitened above 4)", file=sys.stderr)
     if len(report.outliers) > _SHOWN_OUTLIERS:
         print(f"pmcal identify: warning: {source}: {len(report.outliers) - _SHOWN_OUTLIERS} more probable outlier(s), "

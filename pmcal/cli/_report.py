@@ -41,9 +41,8 @@ def cmd_report(args: argparse.Namespace) -> int:
     """Write the report."""
     from ._checks import refuse_overwriting
 
-    for m in [*args.measurements, *args.held_out]:
-        refuse_overwriting(args.output, "-o", measurement=m)
-    refuse_overwriting(args.output, "-o", parameter=args.params, machine=getattr(args, "machine", None))
+    refuse_overwriting(args.output, "-o", measurement=[*args.measurements, *args.held_out], parameter=args.params,
+                       machine=getattr(args, "machine", None))
     model = model_from(args)
     inputs = {"parameters": args.params}
     prov = provenance_of(args, model, **inputs)

@@ -164,8 +164,7 @@ def _check_counts(model: KinematicModel, poses_per_leg: int, strategies=("divide
     from .._protocols import resolve_protocol
     from .._strategies import get_strategy
 
-    rows = min(min(get_strategy(resolve_protocol(s)[1]["strategy"]).rows_per_leg(model, poses_per_leg).values())
-               for s in strategies)
+    rows = min(get_strategy(resolve_protocol(s)[1]["strategy"]).fewest_rows(model, poses_per_leg)[1] for s in strategies)
     if poses_per_leg < 1 or rows < model.n_params:
         raise DataError(
             f"--poses-per-leg {poses_per_leg} is fewer than the {model.n_params} parameters of each leg of "

@@ -31,6 +31,7 @@ import numpy as np
 
 import pmcal
 from pmcal import WorkspaceError
+from pmcal.geometry import inverse_condition
 from pmcal.geometry import rotation_rpy as rotation
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -48,17 +49,6 @@ _BOUND_RTOL = 1e-6
 #: Below this margin :func:`_conditioned` compares the SVD index directly: the squared singular
 #: values of the Gram matrix no longer resolve the threshold.
 _FAST_MIN_MARGIN = 1e-3
-
-
-def _inverse_condition(G: np.ndarray) -> np.ndarray:
-    """``s_min / s_max`` of a stack ``(N, 6, 6)`` of matrices (SVD), 0 where undefined."""
-    c = np.zeros(G.shape[0])
-    finite = np.isfinite(G).all(axis=(1, 2))  # numpy >= 2.5 refuses inf/NaN in an SVD: those poses get 0
-    if finite.any():
-        s = np.linalg.svd(G[finite], compute_uv=False)
-        with np.errstate(all="ignore"):
-            c[finite] = np.where(s[:, 0] > 0, s[:, -1] / s[:, 0], 0.0)
-    return np.where(np.isfinite(c), c, 0.0)
 
 
 def _positive_definite(S: np.ndarray, shift: np.ndarray) -> np.ndarray:
@@ -88,7 +78,7 @@ def _positive_definite(S: np.ndarray, shift: np.ndarray) -> np.ndarray:
 def _conditioned(G: np.ndarray, margin: float) -> np.ndarray:
     """Mask ``(N,)`` of ``s_min / s_max >= margin`` and ``s_min > 0`` for a stack ``(N, 6, 6)``.
 
-    The same decision as comparing :func:`_inverse_condition` with ``margin``, at a fraction of
+    The same decision as comparing :func:`pmcal.geometry.inverse_condition` with ``margin``, at a fraction of
     the cost of the SVD: with ``M = G^T G`` and ``t = tr M``, ``lambda_max(M)`` lies between the
     Rayleigh quotient ``rho`` of ``v = (M / t)^8 1`` and ``t tr((M / t)^8)^(1/8)`` (both within
     0.2 % here, widened by :data:`_BOUND_RTOL`). ``M - margin^2 upper I`` positive definite
@@ -98,7 +88,7 @@ def _conditioned(G: np.ndarray, margin: float) -> np.ndarray:
     if G.shape[0] == 0:
         return np.zeros(0, bool)
     if margin < _FAST_MIN_MARGIN:
-        c = _inverse_condition(G)
+        c = inverse_condition(G)
         return (c >= margin) & (c > 0)
     with np.errstate(all="ignore"):
         M = np.matmul(G.transpose(0, 2, 1), G)
@@ -115,7 +105,7 @@ def _conditioned(G: np.ndarray, margin: float) -> np.ndarray:
     ok = _positive_definite(M, m2 * upper)
     unsure = np.flatnonzero(~ok & _positive_definite(M, m2 * rho))
     if unsure.size:
-        c = _inverse_condition(G[unsure])
+        c = inverse_condition(G[unsure])
         ok[unsure] = (c >= margin) & (c > 0)
     return ok
 
@@ -220,7 +210,7 @@ class GoughWorkspace(pmcal.BoxWorkspace):
         """
         lengths, G = self._kinematics(poses)
         G = np.nan_to_num(G, nan=0.0, posinf=0.0, neginf=0.0)
-        return lengths, _inverse_condition(G), np.sign(np.linalg.det(G))
+        return lengths, inverse_condition(G), np.sign(np.linalg.det(G))
 
     def assembly_sign(self, pose: np.ndarray) -> float:
         return float(self._evaluate(np.atleast_2d(pose))[2][0])
